@@ -1,0 +1,56 @@
+//! Screened Poisson solve `(I - κΔ) φ = g` with the 7-point Laplacian symbol, for one or many
+//! periodic scalar fields (any node kind: the symbol is the same on centres and faces).
+
+use crate::{Complex, Fft3, Grid, GridError, Symbols};
+use rayon::prelude::*;
+
+/// Solver with plans, symbols and one spectrum built once; `solve` allocates nothing.
+pub struct HelmholtzSolver {
+    grid: Grid,
+    fft: Fft3,
+    sym: Symbols,
+    spec: Vec<Complex>,
+}
+
+impl HelmholtzSolver {
+    pub fn new(grid: Grid) -> Self {
+        let fft = Fft3::new(grid.n());
+        HelmholtzSolver {
+            grid,
+            sym: Symbols::new(&grid),
+            spec: vec![Complex::default(); fft.spectrum_len()],
+            fft,
+        }
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Solve for every field stacked in `g` (a multiple of n³ values) into `phi`.
+    pub fn solve(&mut self, g: &[f64], kappa: f64, phi: &mut [f64]) -> Result<(), GridError> {
+        if !(kappa.is_finite() && kappa >= 0.0) {
+            return Err(GridError::BadKappa(kappa));
+        }
+        let size = self.grid.size();
+        if g.is_empty() || g.len() % size != 0 || phi.len() != g.len() {
+            return Err(GridError::Shape { name: "g", got: vec![g.len()], expected: vec![size] });
+        }
+        let n = self.grid.n();
+        let m = self.fft.half();
+        let scale = 1.0 / size as f64;
+        for (src, dst) in g.chunks(size).zip(phi.chunks_mut(size)) {
+            self.fft.forward(src, &mut self.spec);
+            let sym = &self.sym;
+            self.spec.par_chunks_mut(n * m).enumerate().for_each(|(i, plane)| {
+                for j in 0..n {
+                    for k in 0..m {
+                        plane[j * m + k] *= scale / (1.0 + kappa * sym.neg_laplacian(i, j, k));
+                    }
+                }
+            });
+            self.fft.inverse(&mut self.spec, dst);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,94 @@
+//! Periodic Stokes solve `-Δu + ∇q = f`, `∇·u = 0` on the MAC grid, exact for the discrete
+//! operators: the discrete divergence of `u` vanishes to round-off.
+
+use crate::{Complex, Fft3, Grid, GridError, Symbols};
+use rayon::prelude::*;
+
+/// Solver with plans, symbols and spectra built once; `solve` allocates nothing.
+///
+/// Convention of the periodic array: the mean of `f` is dropped (it would drive a uniform
+/// flow) and the mean velocity and mean pressure are zero.
+pub struct StokesSolver {
+    grid: Grid,
+    fft: Fft3,
+    sym: Symbols,
+    spec: [Vec<Complex>; 3],
+    pressure: Vec<Complex>,
+}
+
+impl StokesSolver {
+    pub fn new(grid: Grid) -> Self {
+        let fft = Fft3::new(grid.n());
+        let len = fft.spectrum_len();
+        StokesSolver {
+            grid,
+            sym: Symbols::new(&grid),
+            spec: std::array::from_fn(|_| vec![Complex::default(); len]),
+            pressure: vec![Complex::default(); len],
+            fft,
+        }
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Solve for face velocities `u` (3 · n³) and, if given, centre pressure `q` (n³) from the
+    /// face force `f` (3 · n³). Component `d` of `f` and `u` sits on the faces normal to `d`.
+    pub fn solve(&mut self, f: &[f64], u: &mut [f64], q: Option<&mut [f64]>) -> Result<(), GridError> {
+        let size = self.grid.size();
+        let n = self.grid.n();
+        for (name, len) in [("f", f.len()), ("u", u.len())] {
+            if len != 3 * size {
+                return Err(GridError::Shape { name, got: vec![len], expected: vec![3 * size] });
+            }
+        }
+        if let Some(q) = &q {
+            if q.len() != size {
+                return Err(GridError::Shape { name: "q", got: vec![q.len()], expected: vec![size] });
+            }
+        }
+        for d in 0..3 {
+            self.fft.forward(&f[d * size..(d + 1) * size], &mut self.spec[d]);
+        }
+        let m = self.fft.half();
+        let scale = 1.0 / size as f64;
+        let sym = &self.sym;
+        let [s0, s1, s2] = &mut self.spec;
+        s0.par_chunks_mut(n * m)
+            .zip(s1.par_chunks_mut(n * m))
+            .zip(s2.par_chunks_mut(n * m))
+            .zip(self.pressure.par_chunks_mut(n * m))
+            .enumerate()
+            .for_each(|(i, (((a, b), c), p))| {
+                for j in 0..n {
+                    for k in 0..m {
+                        let t = j * m + k;
+                        let lam = sym.neg_laplacian(i, j, k);
+                        if lam == 0.0 {
+                            a[t] = Complex::default();
+                            b[t] = Complex::default();
+                            c[t] = Complex::default();
+                            p[t] = Complex::default();
+                            continue;
+                        }
+                        let (gx, gy, gz) = (sym.grad[i], sym.grad[j], sym.grad[k]);
+                        let div = gx.conj() * a[t] + gy.conj() * b[t] + gz.conj() * c[t];
+                        let qh = div / lam;
+                        let w = scale / lam;
+                        a[t] = (a[t] - gx * qh) * w;
+                        b[t] = (b[t] - gy * qh) * w;
+                        c[t] = (c[t] - gz * qh) * w;
+                        p[t] = qh * scale;
+                    }
+                }
+            });
+        for d in 0..3 {
+            self.fft.inverse(&mut self.spec[d], &mut u[d * size..(d + 1) * size]);
+        }
+        if let Some(q) = q {
+            self.fft.inverse(&mut self.pressure, q);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,22 @@
+//! `activefiber._engine`: thin PyO3 wrappers over the plain-Rust core crates.
+//!
+//! This is the only crate that knows Python. Each file wraps one Python-facing object or module
+//! (`grid.rs` for `PeriodicGrid`, ...). Every wrapper checks its arguments with messages naming
+//! the argument, converts arrays, and runs the core call through [`call::detached`], which
+//! releases the GIL, runs inside the activefiber thread pool and maps errors and panics.
+
+use pyo3::prelude::*;
+
+mod arrays;
+mod call;
+mod errors;
+mod grid;
+mod threads;
+
+#[pymodule]
+fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    threads::register(m)?;
+    grid::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,42 @@
+"""activefiber: a long flexible fiber in an active fluid.
+
+The model of chromatin in the nucleoplasm from Weady, Stein, Zidovska & Shelley: a Q-tensor
+active suspension coupled to an elastic fiber through immersed-boundary forces, confined in a
+sphere or in a periodic box. The numerical engine is Rust (``activefiber._engine``); this
+package holds the Python API, the driver, the closure fit, stability analysis and figures.
+
+Pure-Python modules (``stability``, ``analysis``, ``errors``) import without the engine.
+"""
+
+from importlib import metadata as _metadata
+
+try:
+    __version__ = _metadata.version("activefiber")
+except _metadata.PackageNotFoundError:  # running from a source tree
+    __version__ = "0.1.0"
+
+from .errors import ActiveFiberError, NumericalError, SceneError  # noqa: E402
+
+__all__ = [
+    "__version__",
+    "ActiveFiberError",
+    "NumericalError",
+    "SceneError",
+    "set_num_threads",
+    "get_num_threads",
+]
+
+
+def set_num_threads(n: int) -> None:
+    """Set the number of worker threads of the Rust engine (default: ``ACTIVEFIBER_NUM_THREADS``
+    or all cores). Results do not depend on it beyond round-off."""
+    from . import _engine
+
+    _engine.set_num_threads(n)
+
+
+def get_num_threads() -> int:
+    """Number of worker threads the Rust engine uses."""
+    from . import _engine
+
+    return _engine.get_num_threads()
