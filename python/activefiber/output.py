@@ -1,0 +1,270 @@
+"""The run file: one HDF5 file per run, written frame by frame, readable after any crash.
+
+Layout (format version 1, documented in ``docs/output.md``)::
+
+    /                      attrs: format, format_version, code_version, scene (TOML text)
+    /frames/step (F,)      step index of each frame; written last in a frame (fill value -1)
+    /frames/time (F,)
+    /fiber/X (F, M+1, 3)   when the scene has a fiber
+    /tracers/X (F, T, 3)   when the scene has tracers
+    /fields/<name>         (F, ...) full fields or mid-plane (z = 0) cross sections
+    /diagnostics/<name>    (F,) per-frame diagnostics
+    /timings/<phase>       (F,) seconds spent per phase since the previous frame
+    /checkpoint/slot0, slot1   two alternating copies of the exact state
+    /checkpoint/meta (2, 4)    per slot: valid, step, frames written, time
+
+The file is written in HDF5's single-writer/multiple-reader (SWMR) mode and flushed after every
+frame and checkpoint, so a run killed at any moment leaves a file that :func:`open_run` reads up
+to the last complete frame, and whose newest valid checkpoint a resumed run restarts from.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+FORMAT = "activefiber-run"
+FORMAT_VERSION = 1
+
+
+class OutputExistsError(FileExistsError):
+    """The output file exists and neither resume nor overwrite was asked for."""
+
+
+def _open_for_append(path: Path) -> h5py.File:
+    """Open an existing run file for writing; a file left by a killed SWMR writer is first
+    rewritten from a SWMR read (HDF5 refuses to reopen it for writing otherwise)."""
+    try:
+        return h5py.File(path, "r+", libver="latest")
+    except OSError:
+        tmp = path.with_name(path.name + ".recovering")
+        with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+            for key, value in src.attrs.items():
+                dst.attrs[key] = value
+            for name in src:
+                src.copy(src[name], dst, name=name)
+        os.replace(tmp, path)
+        return h5py.File(path, "r+", libver="latest")
+
+
+class RunWriter:
+    """Appends frames and checkpoints to a run file.
+
+    Parameters
+    ----------
+    path : path-like
+        The HDF5 file.
+    layout : dict
+        ``{"fiber": M+1 or 0, "tracers": T or 0, "fields": {name: shape}, "diagnostics": [names],
+        "timings": [names], "state": {name: (shape, dtype)}}``: what every frame and checkpoint holds.
+    scene_toml : str
+        The scene, stored verbatim.
+    code_version : str
+    resume : bool
+        Reopen an existing file and continue after its newest valid checkpoint.
+    """
+
+    def __init__(self, path, layout, scene_toml: str, code_version: str, resume: bool = False):
+        self.path = Path(path)
+        self.layout = layout
+        if resume:
+            self.f = _open_for_append(self.path)
+            self._check_compatible(scene_toml)
+            self.checkpoint = self._latest_checkpoint()
+            if self.checkpoint is None:
+                self.f.close()
+                raise ValueError(f"{self.path}: no complete checkpoint to resume from")
+            self._truncate(self.checkpoint["frames"])
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.f = h5py.File(self.path, "w", libver="latest")
+            self._create(scene_toml, code_version)
+            self.checkpoint = None
+        self.f.swmr_mode = True
+
+    # ---- creation ---------------------------------------------------------------------------
+    def _series(self, name, shape, dtype="f8", fill=np.nan):
+        return self.f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
+                                     chunks=(1 if shape else 256, *shape), fillvalue=fill)
+
+    def _create(self, scene_toml, code_version):
+        f, lay = self.f, self.layout
+        f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, code_version=code_version, scene=scene_toml)
+        self._series("frames/step", (), "i8", fill=-1)
+        self._series("frames/time", ())
+        if lay.get("fiber"):
+            self._series("fiber/X", (lay["fiber"], 3))
+        if lay.get("tracers"):
+            self._series("tracers/X", (lay["tracers"], 3))
+        for name, shape in lay.get("fields", {}).items():
+            self._series(f"fields/{name}", tuple(shape), "f4" if lay.get("single_precision_fields") else "f8")
+        for name in lay.get("diagnostics", []):
+            self._series(f"diagnostics/{name}", ())
+        for name in lay.get("timings", []):
+            self._series(f"timings/{name}", ())
+        ck = f.create_group("checkpoint")
+        for slot in ("slot0", "slot1"):
+            g = ck.create_group(slot)
+            for name, (shape, dtype) in lay["state"].items():
+                g.create_dataset(name, shape=tuple(shape), dtype=dtype)
+        ck.create_dataset("meta", data=np.zeros((2, 4)))
+        f.flush()
+
+    def _check_compatible(self, scene_toml):
+        if self.f.attrs.get("format") != FORMAT:
+            raise ValueError(f"{self.path}: not an activefiber run file")
+        if self.f.attrs.get("scene") != scene_toml:
+            raise ValueError(f"{self.path}: was written for a different scene; use --overwrite to start over")
+
+    # ---- frames -----------------------------------------------------------------------------
+    @property
+    def frames(self) -> int:
+        return int(self.f["frames/step"].shape[0])
+
+    def _append(self, name, value):
+        ds = self.f[name]
+        i = ds.shape[0]
+        ds.resize(i + 1, axis=0)
+        ds[i] = value
+
+    def write_frame(self, step: int, time: float, data: dict) -> None:
+        """Append one frame; ``data`` maps dataset names (e.g. ``"fiber/X"``) to values.
+        ``frames/step`` is written last so a partly written frame is never counted."""
+        for name, value in data.items():
+            self._append(name, value)
+        self._append("frames/time", time)
+        self._append("frames/step", step)
+        self.f.flush()
+
+    def _truncate(self, frames: int):
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and not name.startswith("checkpoint") and obj.shape[0] > frames:
+                obj.resize(frames, axis=0)
+
+        self.f.visititems(visit)
+
+    # ---- checkpoints ------------------------------------------------------------------------
+    def _latest_checkpoint(self):
+        meta = self.f["checkpoint/meta"][...]
+        valid = [i for i in range(2) if meta[i, 0] == 1]
+        if not valid:
+            return None
+        slot = max(valid, key=lambda i: meta[i, 1])
+        g = self.f[f"checkpoint/slot{slot}"]
+        return {"step": int(meta[slot, 1]), "frames": int(meta[slot, 2]), "time": float(meta[slot, 3]),
+                "state": {k: g[k][...] for k in g}}
+
+    def write_checkpoint(self, step: int, time: float, state: dict) -> None:
+        """Write the exact state into the older slot; the slot is marked invalid while it is written."""
+        meta = self.f["checkpoint/meta"]
+        m = meta[...]
+        invalid = [i for i in range(2) if m[i, 0] != 1]
+        slot = invalid[0] if invalid else int(np.argmin(m[:, 1]))
+        meta[slot] = (0, 0, 0, 0)
+        self.f.flush()
+        g = self.f[f"checkpoint/slot{slot}"]
+        for name, value in state.items():
+            g[name][...] = value
+        self.f.flush()
+        meta[slot] = (1, step, self.frames, time)
+        self.f.flush()
+
+    def close(self):
+        if self.f.id.valid:
+            self.f.close()
+
+
+class Run:
+    """A run file opened for reading (see :func:`open_run`).
+
+    Attributes: ``scene`` (:class:`~activefiber.Scene`), ``times`` (F,), ``steps`` (F,),
+    ``fiber`` (F, M+1, 3) or None, ``tracers`` (F, T, 3) or None; ``field(name)``,
+    ``diagnostic(name)`` and ``timing(name)`` read one series; arrays cover complete frames only.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "r", libver="latest", swmr=True)
+        if self.f.attrs.get("format") != FORMAT:
+            self.f.close()
+            raise ValueError(f"{self.path}: not an activefiber run file")
+        self.format_version = int(self.f.attrs["format_version"])
+        steps = self.f["frames/step"][...]
+        complete = np.flatnonzero(steps >= 0)
+        self.frames = int(complete[-1] + 1) if complete.size else 0
+        # a frame counts only if every series has its row
+        for name in self._series_names():
+            self.frames = min(self.frames, self.f[name].shape[0])
+        self.steps = steps[: self.frames]
+        self.times = self.f["frames/time"][: self.frames]
+
+    def _series_names(self):
+        names = []
+        self.f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) and not n.startswith("checkpoint") else None)
+        return names
+
+    @property
+    def scene(self):
+        from .scene import Scene
+
+        return Scene.from_toml(self.f.attrs["scene"])
+
+    @property
+    def code_version(self) -> str:
+        return str(self.f.attrs["code_version"])
+
+    def _read(self, name):
+        return self.f[name][: self.frames] if name in self.f else None
+
+    @property
+    def fiber(self):
+        return self._read("fiber/X")
+
+    @property
+    def tracers(self):
+        return self._read("tracers/X")
+
+    def field(self, name):
+        return self._read(f"fields/{name}")
+
+    def diagnostic(self, name):
+        return self._read(f"diagnostics/{name}")
+
+    def timing(self, name):
+        return self._read(f"timings/{name}")
+
+    def names(self, group):
+        return sorted(self.f[group]) if group in self.f else []
+
+    def close(self):
+        self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def open_run(path) -> Run:
+    """Open a run file for reading, also while it is being written or after a crash."""
+    return Run(path)
+
+
+def prepare_path(path, resume: bool, overwrite: bool) -> None:
+    """Refuse to clobber an existing output unless asked; ``overwrite`` removes it."""
+    path = Path(path)
+    if resume and overwrite:
+        raise ValueError("resume and overwrite exclude each other")
+    if path.exists() and not (resume or overwrite):
+        raise OutputExistsError(f"{path} exists: pass --resume to continue it or --overwrite to replace it")
+    if resume and not path.exists():
+        raise FileNotFoundError(f"{path}: nothing to resume")
+    if overwrite and path.exists():
+        path.unlink()
+        for side in (path.with_suffix(".xdmf"), path.with_name(path.name + ".recovering")):
+            if side.exists():
+                side.unlink()

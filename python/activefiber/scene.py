@@ -1,0 +1,357 @@
+"""Scenes: everything a run needs, as TOML in and out, validated before any heavy work.
+
+A scene has the sections ``domain``, ``suspension``, ``fiber``, ``tracers``, ``time`` and
+``output``. Every field has a default, a unit and an allowed range, listed in the dataclass
+docstrings below and in ``docs/scenes.md``. Lengths are in units of the sphere radius R
+(the paper's non-dimensionalization); times in units of the active time scale.
+
+``Scene.from_toml`` reports every invalid or unknown field at once as a
+:class:`~activefiber.errors.SceneError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import SceneError
+
+# Linear-stability limits of forward Euler for the fiber with the 6-point kernel (DESIGN.md 2.5):
+# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E.
+STRETCH_LIMIT = 140.0
+BEND_LIMIT = 70.0
+
+
+def _spec(default, doc, check=None, choices=None):
+    """A scene field: default, one-line doc with unit and range, and a validity check."""
+    return field(default=default, metadata={"doc": doc, "check": check, "choices": choices})
+
+
+def _positive(v):
+    return v > 0
+
+
+def _nonneg(v):
+    return v >= 0
+
+
+@dataclass
+class Domain:
+    """Where the fluid lives.
+
+    kind            "sphere" (no slip, anchored Q on |x| = radius) or "periodic" (triply periodic box)
+    n               cells per side of the periodic box, even, >= 16 (h = length / n)
+    length          box side [R], > 0; a sphere needs length >= 2 (radius + (support + 1) h)
+    radius          sphere radius [R], > 0 (sphere only)
+    marker_spacing  boundary marker spacing [h], in (0, 4] (sphere only)
+    kernel          regularized delta function: "bkp6" (6-point C3, default) or "peskin4"
+    """
+
+    kind: str = _spec("sphere", "sphere or periodic", choices=("sphere", "periodic"))
+    n: int = _spec(64, "cells per side, even, >= 16", lambda v: v >= 16 and v % 2 == 0)
+    length: float = _spec(2.4, "box side [R], > 0", _positive)
+    radius: float = _spec(1.0, "sphere radius [R], > 0", _positive)
+    marker_spacing: float = _spec(1.5, "marker spacing [h], in (0, 4]", lambda v: 0 < v <= 4)
+    kernel: str = _spec("bkp6", "bkp6 or peskin4", choices=("bkp6", "peskin4"))
+
+    @property
+    def h(self) -> float:
+        return self.length / self.n
+
+
+@dataclass
+class Suspension:
+    """The active suspension of force dipoles (Q-tensor model with the Bingham closure).
+
+    enabled        false for a passive fluid with no Q field
+    sigma_a        sign of the dipole strength: -1 extensile (pushers), +1 contractile, 0 passive
+    D_T            translational diffusion, >= 0
+    D_R            rotational diffusion, >= 0
+    nu             boundary anchoring Q_b = nu nn + (1 - nu)/2 (I - nn), in [0, 1]
+    beta           fiber-suspension alignment strength, >= 0
+    perturbation   amplitude of the random traceless perturbation of the isotropic initial Q, in [0, 0.1]
+    seed           seed of that perturbation, integer >= 0
+    tangent_field  "vector" (the paper's pi r_h^2 S[tau ds]) or "tensor" (head-tail symmetric S[tau tau ds])
+    """
+
+    enabled: bool = _spec(True, "true or false")
+    sigma_a: float = _spec(-1.0, "one of -1, 0, 1", lambda v: v in (-1.0, 0.0, 1.0))
+    D_T: float = _spec(5e-4, ">= 0", _nonneg)
+    D_R: float = _spec(1e-3, ">= 0", _nonneg)
+    nu: float = _spec(0.1, "in [0, 1]", lambda v: 0 <= v <= 1)
+    beta: float = _spec(0.0, ">= 0", _nonneg)
+    perturbation: float = _spec(0.01, "in [0, 0.1]", lambda v: 0 <= v <= 0.1)
+    seed: int = _spec(0, "integer >= 0", _nonneg)
+    tangent_field: str = _spec("vector", "vector or tensor", choices=("vector", "tensor"))
+
+
+@dataclass
+class Fiber:
+    """The elastic fiber.
+
+    enabled      false for a scene without a fiber (no spreading is done at all)
+    phi          volume fraction pi r_h^2 L / (4 pi R^3 / 3), in (0, 1); sets L unless length > 0
+    length       fiber length L [R]; 0 means "from phi"
+    E            bending modulus, >= 0
+    K            stretching modulus, >= 0
+    ds_over_h    point spacing ds in units of h, in (0, 2]
+    seed         seed of the random initial walk, integer >= 0
+    relax_steps  relaxation iterations of the initial walk, integer >= 0
+    """
+
+    enabled: bool = _spec(True, "true or false")
+    phi: float = _spec(0.15, "in (0, 1)", lambda v: 0 < v < 1)
+    length: float = _spec(0.0, ">= 0 (0: from phi)", _nonneg)
+    E: float = _spec(1e-4, ">= 0", _nonneg)
+    K: float = _spec(10.0, ">= 0", _nonneg)
+    ds_over_h: float = _spec(0.5, "in (0, 2]", lambda v: 0 < v <= 2)
+    seed: int = _spec(0, "integer >= 0", _nonneg)
+    relax_steps: int = _spec(2000, "integer >= 0", _nonneg)
+
+
+@dataclass
+class Tracers:
+    """Passive Lagrangian tracers moving with the interpolated velocity.
+
+    count  number of tracers, integer >= 0
+    seed   seed of their uniform random initial positions, integer >= 0
+    """
+
+    count: int = _spec(0, "integer >= 0", _nonneg)
+    seed: int = _spec(1, "integer >= 0", _nonneg)
+
+
+@dataclass
+class Time:
+    """Time stepping (first-order IMEX).
+
+    dt                 time step, > 0; refused beyond the explicit fiber limit unless allowed
+    steps              number of steps, integer >= 1; ignored when t_end > 0
+    t_end              final time (0: use steps), >= 0
+    allow_unstable_dt  run with a dt beyond the fiber stability limit
+    """
+
+    dt: float = _spec(0.01, "> 0", _positive)
+    steps: int = _spec(100, "integer >= 1", lambda v: v >= 1)
+    t_end: float = _spec(0.0, ">= 0 (0: use steps)", _nonneg)
+    allow_unstable_dt: bool = _spec(False, "true or false")
+
+    def total_steps(self) -> int:
+        return max(1, round(self.t_end / self.dt)) if self.t_end > 0 else self.steps
+
+
+@dataclass
+class Output:
+    """What a run writes.
+
+    path              HDF5 output file (relative paths are relative to the working directory)
+    every             steps between frames, integer >= 1
+    fields            "full" (whole Q and u), "midplane" (z = 0 cross sections) or "none"
+    checkpoint_every  steps between checkpoints, integer >= 1
+    """
+
+    path: str = _spec("run.h5", "a file path")
+    every: int = _spec(10, "integer >= 1", lambda v: v >= 1)
+    fields: str = _spec("midplane", "full, midplane or none", choices=("full", "midplane", "none"))
+    checkpoint_every: int = _spec(100, "integer >= 1", lambda v: v >= 1)
+
+
+SECTIONS = {"domain": Domain, "suspension": Suspension, "fiber": Fiber, "tracers": Tracers,
+            "time": Time, "output": Output}
+
+
+def _type_ok(value, typ) -> bool:
+    if typ is bool:
+        return isinstance(value, bool)
+    if typ is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if typ is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if typ is str:
+        return isinstance(value, str)
+    return True
+
+
+_TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a finite number", str: "a string"}
+
+
+@dataclass
+class Scene:
+    """A complete run description; see the section classes for fields, units and ranges."""
+
+    name: str = "custom"
+    domain: Domain = field(default_factory=Domain)
+    suspension: Suspension = field(default_factory=Suspension)
+    fiber: Fiber = field(default_factory=Fiber)
+    tracers: Tracers = field(default_factory=Tracers)
+    time: Time = field(default_factory=Time)
+    output: Output = field(default_factory=Output)
+
+    # ---- construction -------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], name: str | None = None) -> "Scene":
+        """Build and validate a scene from nested mappings; raise SceneError listing every problem."""
+        problems: list[tuple[str | None, Any, str]] = []
+        data = dict(data)
+        scene_name = data.pop("name", name or "custom")
+        if not isinstance(scene_name, str):
+            problems.append(("name", scene_name, "must be a string"))
+            scene_name = "custom"
+        sections = {}
+        for key, value in data.items():
+            if key not in SECTIONS:
+                problems.append((key, value, f"unknown section; allowed: {', '.join(SECTIONS)}"))
+        for sname, scls in SECTIONS.items():
+            raw = data.get(sname, {})
+            if not isinstance(raw, dict):
+                problems.append((sname, raw, "must be a table"))
+                raw = {}
+            fields = {f.name: f for f in dataclasses.fields(scls)}
+            kwargs = {}
+            for key, value in raw.items():
+                fname = f"{sname}.{key}"
+                if key not in fields:
+                    problems.append((fname, value, f"unknown field; allowed: {', '.join(fields)}"))
+                    continue
+                f = fields[key]
+                typ = type(f.default)
+                if not _type_ok(value, typ):
+                    problems.append((fname, value, f"must be {_TYPE_NAMES[typ]} ({f.metadata['doc']})"))
+                    continue
+                kwargs[key] = float(value) if typ is float else value
+            sections[sname] = scls(**kwargs)
+        scene = cls(name=scene_name, **sections)
+        problems += scene._range_problems()
+        if problems:
+            raise SceneError(problems)
+        return scene
+
+    @classmethod
+    def from_toml(cls, source: str | Path) -> "Scene":
+        """Read a scene from a TOML file path or TOML text."""
+        text, name = _read_source(source)
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SceneError([(None, None, f"not valid TOML: {e}")]) from None
+        return cls.from_dict(data, name=name)
+
+    @classmethod
+    def builtin(cls, name: str) -> "Scene":
+        """One of the scenes shipped with the package (see :func:`builtin_names`)."""
+        names = builtin_names()
+        if name not in names:
+            raise SceneError([("scene", name, f"unknown built-in scene; available: {', '.join(names)}")])
+        text = resources.files("activefiber").joinpath("scenes", f"{name}.toml").read_text()
+        return cls.from_dict(tomllib.loads(text), name=name)
+
+    @classmethod
+    def load(cls, spec: str | Path) -> "Scene":
+        """A built-in scene by name, or a TOML file."""
+        if isinstance(spec, str) and spec in builtin_names():
+            return cls.builtin(spec)
+        path = Path(spec)
+        if not path.exists():
+            raise SceneError([("scene", str(spec), "neither a TOML file nor a built-in scene; built-in: "
+                               + ", ".join(builtin_names()))])
+        return cls.from_toml(path)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name}
+        for sname in SECTIONS:
+            out[sname] = dataclasses.asdict(getattr(self, sname))
+        return out
+
+    def to_toml(self) -> str:
+        """TOML text that :meth:`from_toml` reads back to an equal scene."""
+        lines = [f"name = {_toml_value(self.name)}"]
+        for sname in SECTIONS:
+            lines.append(f"\n[{sname}]")
+            for key, value in dataclasses.asdict(getattr(self, sname)).items():
+                lines.append(f"{key} = {_toml_value(value)}")
+        return "\n".join(lines) + "\n"
+
+    # ---- derived quantities ---------------------------------------------------------------
+    def fiber_dt_limit(self) -> float:
+        """Largest stable explicit fiber time step for this grid (inf without a fiber)."""
+        if not self.fiber.enabled:
+            return math.inf
+        h = self.domain.h
+        limits = [math.inf]
+        if self.fiber.K > 0:
+            limits.append(STRETCH_LIMIT * h**2 / self.fiber.K)
+        if self.fiber.E > 0:
+            limits.append(BEND_LIMIT * h**4 / self.fiber.E)
+        return min(limits)
+
+    # ---- validation -----------------------------------------------------------------------
+    def _range_problems(self):
+        problems = []
+        for sname in SECTIONS:
+            sec = getattr(self, sname)
+            for f in dataclasses.fields(sec):
+                value = getattr(sec, f.name)
+                check, choices = f.metadata["check"], f.metadata["choices"]
+                bad = (choices is not None and value not in choices) or (check is not None and not check(value))
+                if bad:
+                    allowed = f"allowed: {', '.join(choices)}" if choices else f"allowed: {f.metadata['doc']}"
+                    problems.append((f"{sname}.{f.name}", value, allowed))
+        d = self.domain
+        if d.kind == "sphere":
+            support = 3 if d.kernel == "bkp6" else 2
+            need = 2 * (d.radius + (support + 1) * d.h)
+            if d.length < need:
+                problems.append(("domain.length", d.length,
+                                 f"the sphere of radius {d.radius} with the kernel support ({support}h) and one "
+                                 f"spare cell needs a box side of at least {need:.4g}"))
+        if not self.suspension.enabled and not self.fiber.enabled and self.tracers.count == 0:
+            problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
+        if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:
+            problems.append(("fiber.phi", self.fiber.phi, "needed (> 0) when fiber.length = 0"))
+        limit = self.fiber_dt_limit()
+        if self.time.dt >= limit and not self.time.allow_unstable_dt:
+            problems.append(("time.dt", self.time.dt,
+                             f"beyond the explicit fiber stability limit {limit:.4g} "
+                             f"(min of {STRETCH_LIMIT:g} h²/K and {BEND_LIMIT:g} h⁴/E at h = {self.domain.h:.4g}); "
+                             "lower dt or set time.allow_unstable_dt = true"))
+        return problems
+
+    def validate(self) -> "Scene":
+        """Raise SceneError if any field is invalid; return self."""
+        problems = self._range_problems()
+        if problems:
+            raise SceneError(problems)
+        return self
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenes shipped in the package."""
+    folder = resources.files("activefiber").joinpath("scenes")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _read_source(source) -> tuple[str, str | None]:
+    if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source and source.endswith(".toml")):
+        path = Path(source)
+        try:
+            return path.read_text(), path.stem
+        except OSError as e:
+            raise SceneError([("scene", str(path), f"cannot be read: {e.strerror}")]) from None
+    return str(source), None
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(f"cannot write {v!r} to TOML")

@@ -1,0 +1,82 @@
+"""Scenes: TOML round trip, defaults, and every invalid field reported at once."""
+
+import math
+
+import pytest
+
+from activefiber import SceneError
+from activefiber.scene import BEND_LIMIT, STRETCH_LIMIT, Scene, builtin_names
+
+
+def test_every_builtin_scene_loads_and_round_trips():
+    names = builtin_names()
+    for required in ("quickstart", "paper-beta0", "paper-beta0.1", "paper-beta0.2", "tracers",
+                     "periodic-suspension", "passive-relaxation"):
+        assert required in names
+    for name in names:
+        scene = Scene.builtin(name)
+        again = Scene.from_toml(scene.to_toml())
+        assert again == scene
+
+
+def test_defaults_are_the_papers_parameters():
+    s = Scene()
+    assert (s.suspension.sigma_a, s.suspension.D_T, s.suspension.D_R, s.suspension.nu) == (-1.0, 5e-4, 1e-3, 0.1)
+    assert (s.fiber.E, s.fiber.K, s.fiber.phi) == (1e-4, 10.0, 0.15)
+
+
+def test_all_problems_reported_at_once():
+    text = """
+    [domain]
+    n = 15
+    kernel = "gauss"
+    colour = "red"
+    [fiber]
+    K = -1.0
+    E = "stiff"
+    [time]
+    dt = 0.001
+    [extra]
+    a = 1
+    """
+    with pytest.raises(SceneError) as err:
+        Scene.from_toml(text)
+    fields = {p[0] for p in err.value.problems}
+    assert {"domain.n", "domain.kernel", "domain.colour", "fiber.K", "fiber.E", "extra"} <= fields
+    msg = str(err.value)
+    assert "domain.n = 15" in msg and "fiber.K = -1.0" in msg and "unknown field" in msg
+    assert isinstance(err.value, ValueError)
+
+
+def test_sphere_outside_the_box_is_refused_with_the_needed_size():
+    with pytest.raises(SceneError, match="domain.length = 2.2.*at least 2.55"):
+        Scene.from_dict({"domain": {"n": 32, "length": 2.2, "radius": 1.0}, "time": {"dt": 0.01}})
+
+
+def test_dt_beyond_the_fiber_limit_is_refused_with_the_limit():
+    h = 2.4 / 64
+    limit = min(STRETCH_LIMIT * h**2 / 10.0, BEND_LIMIT * h**4 / 1e-4)
+    assert math.isclose(limit, 140 * h**2 / 10)
+    with pytest.raises(SceneError, match=f"{limit:.4g}"):
+        Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * limit}})
+    ok = Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * limit, "allow_unstable_dt": True}})
+    assert ok.time.dt > limit
+    # no fiber: no limit
+    assert Scene.from_dict({"fiber": {"enabled": False}, "time": {"dt": 1.0}}).fiber_dt_limit() == math.inf
+
+
+def test_wrong_types_are_named():
+    with pytest.raises(SceneError, match="domain.n = 32.5: must be an integer"):
+        Scene.from_dict({"domain": {"n": 32.5}})
+    with pytest.raises(SceneError, match="fiber.enabled = 'yes': must be a boolean"):
+        Scene.from_dict({"fiber": {"enabled": "yes"}})
+
+
+def test_unknown_builtin_lists_the_available_ones():
+    with pytest.raises(SceneError, match="quickstart"):
+        Scene.load("no-such-scene")
+
+
+def test_t_end_sets_the_step_count():
+    s = Scene.from_dict({"time": {"dt": 0.01, "t_end": 1.0}, "fiber": {"enabled": False}})
+    assert s.time.total_steps() == 100
