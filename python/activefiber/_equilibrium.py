@@ -72,7 +72,9 @@ def kummer_scaled(a: float, b: float, z):
     small = flat <= _SERIES_MAX_Z
     if small.any():
         zs = flat[small]
-        k = np.arange(_SERIES_TERMS - 1)[:, None]
+        # Terms peak near k ≈ z with width √z: 12 widths past the peak the tail is < 1e-30.
+        nterms = min(_SERIES_TERMS, int(zs.max() + 12 * np.sqrt(zs.max()) + 30))
+        k = np.arange(nterms - 1)[:, None]
         ratios = (a + k) / (b + k) * zs[None, :] / (k + 1.0)
         terms = np.vstack([np.ones((1, zs.size)), np.cumprod(ratios, axis=0)])
         # Sum smallest terms first: the tail is tiny, the bulk sits near k ≈ z.
@@ -83,6 +85,24 @@ def kummer_scaled(a: float, b: float, z):
         ratios = (b - a + k) * (1.0 - a + k) / ((k + 1.0) * zl[None, :])
         terms = np.vstack([np.ones((1, zl.size)), np.cumprod(ratios, axis=0)])
         res[~small] = _gamma(b) / _gamma(a) * zl ** (a - b) * terms[::-1].sum(axis=0)
+    return out
+
+
+def _mixed_moments(pairs, xi):
+    """``{(a, c): <sin^{2a}θ cos^{2c}θ>}`` for the given pairs, sharing the normalization and
+    evaluating, for each ξ, only the positive-series branch of its sign."""
+    xi = np.asarray(xi, dtype=float)
+    flat = xi.ravel()
+    pos = flat >= 0
+    zp, zn = flat[pos], -flat[~pos]
+    norm_p, norm_n = kummer_scaled(0.5, 1.5, zp), kummer_scaled(1.0, 1.5, zn)
+    out = {}
+    for a, c in pairs:
+        b = a + c + 1.5
+        m = np.empty(flat.shape)
+        m[pos] = kummer_scaled(c + 0.5, b, zp) / norm_p
+        m[~pos] = kummer_scaled(a + 1.0, b, zn) / norm_n
+        out[(a, c)] = (0.5 * _beta_fn(a + 1, c + 0.5) * m).reshape(xi.shape)
     return out
 
 
@@ -101,13 +121,7 @@ def mixed_moment(a: int, c: int, xi):
     ndarray
         Same shape as ``xi``; dimensionless, in ``[0, 1]``.
     """
-    xi = np.asarray(xi, dtype=float)
-    z = np.abs(xi)
-    pref = 0.5 * _beta_fn(a + 1, c + 0.5)
-    b = a + c + 1.5
-    pos = pref * kummer_scaled(c + 0.5, b, z) / kummer_scaled(0.5, 1.5, z)
-    neg = pref * kummer_scaled(a + 1.0, b, z) / kummer_scaled(1.0, 1.5, z)
-    return np.where(xi >= 0, pos, neg)
+    return _mixed_moments([(a, c)], xi)[(a, c)]
 
 
 def equilibrium_distribution(xi, theta):
@@ -134,6 +148,9 @@ def equilibrium_distribution(xi, theta):
     pos = np.exp(xi * (c2 - 1.0)) / (4 * np.pi * kummer_scaled(0.5, 1.5, z))
     neg = np.exp(xi * c2) / (4 * np.pi * kummer_scaled(1.0, 1.5, z))
     return np.where(xi >= 0, pos, neg)
+
+
+_PAIRS = [(a, n - a) for n in (1, 2, 3) for a in range(n + 1)]  # all (a, c) up to sixth order
 
 
 def _double_factorial_odd(n: int) -> int:
@@ -164,10 +181,22 @@ def _moment_table(order: int):
     return table
 
 
-def _moment_tensor(order: int, xi: np.ndarray) -> np.ndarray:
+def _moment_tensor(order: int, xi: np.ndarray, mixed: dict, zz_last: bool = False) -> np.ndarray:
+    """``<p^{⊗order}>``, shape ``xi.shape + (3,)*order``, from the mixed moments ``mixed``; with
+    ``zz_last`` only the components whose last two indices are z (``xi.shape + (3,)*(order-2)``)."""
     half = order // 2
-    m = np.stack([mixed_moment(a, half - a, xi) for a in range(half + 1)], axis=-1)
-    return (m @ _moment_table(order).T).reshape(xi.shape + (3,) * order)
+    m = np.stack([mixed[(a, half - a)] for a in range(half + 1)], axis=-1)
+    table = _moment_table(order)
+    if zz_last:
+        table, order = table[8::9], order - 2  # flat index ends in (z, z) = 3*2 + 2
+    return (m @ table.T).reshape(xi.shape + (3,) * order)
+
+
+def _moments_for_linearization(xi):
+    """``Q_0``, ``S_0`` and ``T_0:ẑẑ`` (the only part of the sixth moment the analysis needs)."""
+    xi = np.asarray(xi, dtype=float)
+    mixed = _mixed_moments(_PAIRS, xi)
+    return _moment_tensor(2, xi, mixed), _moment_tensor(4, xi, mixed), _moment_tensor(6, xi, mixed, zz_last=True)
 
 
 def equilibrium_moments(xi):
@@ -187,7 +216,8 @@ def equilibrium_moments(xi):
     xi = np.asarray(xi, dtype=float)
     if not np.all(np.isfinite(xi)):
         raise ValueError(f"xi must be finite, got {xi!r}")
-    return _moment_tensor(2, xi), _moment_tensor(4, xi), _moment_tensor(6, xi)
+    mixed = _mixed_moments(_PAIRS, xi)
+    return tuple(_moment_tensor(order, xi, mixed) for order in (2, 4, 6))
 
 
 def _shift_zz(b):
@@ -219,6 +249,22 @@ def qprime_from_bprime(xi, bprime):
     return np.einsum("...ijkl,...kl->...ij", s0, b) - q0 * np.einsum("...kl,...kl->...", q0, b)[..., None, None]
 
 
+def covariance_from_moments(q0, s0):
+    """``C_ab = Cov_0(pp:E_a, pp:E_b)`` from precomputed ``Q_0`` (``s + (3, 3)``) and ``S_0``."""
+    e = _shift_zz(TRACELESS_BASIS)
+    mean = np.einsum("...ij,aij->...a", q0, e)
+    return np.einsum("...ijkl,aij,bkl->...ab", s0, e, e) - mean[..., :, None] * mean[..., None, :]
+
+
+def sprime_zz_from_moments(q0, s0, t0zz, bprime):
+    """``S':ẑẑ = (T_0:ẑẑ):B' - (S_0:ẑẑ)(Q_0:B')`` from precomputed moments; ``bprime`` of shape
+    ``s + (m, 3, 3)`` for ``m`` perturbations (moments of shape ``s + ...``)."""
+    b = _shift_zz(bprime)
+    qb = np.einsum("...kl,...nkl->...n", q0, b)
+    tb = np.einsum("...ijkl,...nkl->...nij", t0zz, b)
+    return tb - s0[..., None, :, :, 2, 2] * qb[..., None, None]
+
+
 def bprime_covariance(xi):
     """The map ``B' -> Q'`` in the traceless basis ``TRACELESS_BASIS``: the covariance matrix
     ``C_ab = Cov_0(pp:E_a, pp:E_b)``, symmetric positive definite for finite ξ.
@@ -233,10 +279,8 @@ def bprime_covariance(xi):
     ndarray
         Shape ``s + (5, 5)``.
     """
-    q0, s0, _ = equilibrium_moments(xi)
-    e = _shift_zz(TRACELESS_BASIS)
-    mean = np.einsum("...ij,aij->...a", q0, e)
-    return np.einsum("...ijkl,aij,bkl->...ab", s0, e, e) - mean[..., :, None] * mean[..., None, :]
+    q0, s0, _ = _moments_for_linearization(xi)
+    return covariance_from_moments(q0, s0)
 
 
 def bprime_from_qprime(xi, qprime):

@@ -35,7 +35,9 @@ import numpy as np
 
 from ._equilibrium import (
     TRACELESS_BASIS,
-    bprime_covariance,
+    _moments_for_linearization,
+    covariance_from_moments,
+    sprime_zz_from_moments,
     bprime_from_qprime,
     equilibrium_distribution,
     equilibrium_moments,
@@ -163,18 +165,17 @@ def _rates(beta, D_R, khat, sigma_a, sigma_b, D_T, E, k):
     ``s + (7, 3, 3)`` and ``s + (7, 3)``. Arguments are assumed checked.
     """
     xi = xi_of(beta, D_R)
-    q0, s0, t0 = equilibrium_moments(xi)
+    q0, s0, t0zz = _moments_for_linearization(xi)
     kvec = k * khat
     kz = kvec[2]
     qc, tc = _columns()
     b = beta[..., None, None, None]
 
     # S':ẑẑ for each column through the Bingham map (zero for the τ' columns).
-    cov = bprime_covariance(xi)  # s + (5, 5)
-    bcoef = np.linalg.inv(cov)  # column a: coordinates of B' for Q' = E_a
+    bcoef = np.linalg.inv(covariance_from_moments(q0, s0))  # column a: B' coordinates for Q' = E_a
     bprime = np.einsum("...ba,bij->...aij", bcoef, TRACELESS_BASIS)
     spzz = np.zeros(xi.shape + (N_SUSPENSION + N_FIBER, 3, 3))
-    spzz[..., :N_SUSPENSION, :, :] = sprime_from_bprime(xi[..., None], bprime)[..., 2, 2]
+    spzz[..., :N_SUSPENSION, :, :] = sprime_zz_from_moments(q0, s0, t0zz, bprime)
 
     # Fiber force density f' = -β ∂_z g' - E ∂_z^3 τ',  g' = (I - ẑẑ)Q'ẑ + (Q0_⊥ - Q0_zz) τ'.
     anis = (q0[..., 0, 0] - q0[..., 2, 2])[..., None, None]
@@ -232,11 +233,14 @@ def linear_operator(beta, D_R, khat, sigma_a=-1.0, sigma_b=0.0, D_T=0.0, E=0.0, 
         Shape ``s + (7, 7)``.
     """
     beta, D_R, khat, p = _check_parameters(beta, D_R, khat, sigma_a, sigma_b, D_T, E, k)
-    beta, D_R = np.broadcast_arrays(beta, D_R)
+    return _operator(*np.broadcast_arrays(beta, D_R), khat, p)
+
+
+def _operator(beta, D_R, khat, p):
+    """``L`` from checked arguments of a common shape ``s``: project the unit states' rates."""
     dq, dtau = _rates(beta, D_R, khat, **p)
     top = np.einsum("aij,...nij->...an", TRACELESS_BASIS, dq)
-    bottom = np.swapaxes(dtau[..., :2], -1, -2)
-    return np.concatenate([top, bottom], axis=-2)
+    return np.concatenate([top, np.swapaxes(dtau[..., :2], -1, -2)], axis=-2)
 
 
 def _sort_desc(eigs):
@@ -266,16 +270,25 @@ def _fiber_modes_decouple(beta, khat, E):
     return (np.asarray(beta) == 0) & (E == 0)
 
 
+_CHUNK = 2048  # grid points per batched solve: bounds the memory of the moment tensors
+
+
 def _growth(beta, D_R, khat, p):
     beta, D_R = np.broadcast_arrays(beta, D_R)
-    dq, dtau = _rates(beta, D_R, khat, **p)
-    top = np.einsum("aij,...nij->...an", TRACELESS_BASIS, dq)
-    full = np.concatenate([top, np.swapaxes(dtau[..., :2], -1, -2)], axis=-2)
+    if beta.size > _CHUNK:
+        flat_b, flat_d = beta.ravel(), D_R.ravel()
+        parts = [_growth_batch(flat_b[i : i + _CHUNK], flat_d[i : i + _CHUNK], khat, p) for i in range(0, beta.size, _CHUNK)]
+        return np.concatenate(parts).reshape(beta.shape)
+    return _growth_batch(beta, D_R, khat, p)
+
+
+def _growth_batch(beta, D_R, khat, p):
+    full = _operator(beta, D_R, khat, p)
     rate = np.linalg.eigvals(full).real.max(axis=-1)
     decoupled = _fiber_modes_decouple(beta, khat, p["E"])
     if np.any(decoupled):
         # Block-triangular: the suspension modes are the eigenvalues of the Q'Q' block.
-        block = top[..., :N_SUSPENSION][decoupled]
+        block = full[..., :N_SUSPENSION, :N_SUSPENSION][decoupled]
         rate = np.array(rate, copy=True)
         rate[decoupled] = np.linalg.eigvals(block).real.max(axis=-1)
     return rate
