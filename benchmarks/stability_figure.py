@@ -56,9 +56,17 @@ def compute(n_beta: int, n_dr: int):
     t_map = time.perf_counter() - t0
     theta = np.linspace(0.0, np.pi, 361)
     psi = np.stack([st.equilibrium_distribution(xi, theta) for xi in XIS_PANEL_A])
-    return dict(betas=betas, D_Rs=D_Rs, growth_perp=g_perp, growth_par=g_par, theta=theta,
-                xis=np.array(XIS_PANEL_A), psi=psi, isotropic_threshold=st.isotropic_threshold(),
-                threshold_sigma_b_1=st.isotropic_threshold(1.0)), t_map
+    return dict(
+        betas=betas,
+        D_Rs=D_Rs,
+        growth_perp=g_perp,
+        growth_par=g_par,
+        theta=theta,
+        xis=np.array(XIS_PANEL_A),
+        psi=psi,
+        isotropic_threshold=st.isotropic_threshold(),
+        threshold_sigma_b_1=st.isotropic_threshold(1.0),
+    ), t_map
 
 
 def baseline_time(data, n_points: int = 400) -> float:
@@ -82,11 +90,20 @@ def plot(data, path: Path):
     ax.set_xticks([0, np.pi / 2, np.pi], ["0", "π/2", "π"])
     ax.set_title("(a) equilibrium Ψ₀ ∝ exp(ξ cos²θ), ξ = β/(2D_R)")
     ax.legend(frameon=False)
-    for ax, key, title in [(axes[1], "growth_perp", "(b) Re σ, k̂·ẑ = 0"), (axes[2], "growth_par", "(c) Re σ, k̂·ẑ = 1")]:
+    for ax, key, title in [
+        (axes[1], "growth_perp", "(b) Re σ, k̂·ẑ = 0"),
+        (axes[2], "growth_par", "(c) Re σ, k̂·ẑ = 1"),
+    ]:
         g = data[key]
         lim = float(np.max(np.abs(g)))
-        mesh = ax.pcolormesh(data["D_Rs"], data["betas"], g, shading="auto", cmap="RdBu_r",
-                             norm=TwoSlopeNorm(vcenter=0.0, vmin=-lim, vmax=lim))
+        mesh = ax.pcolormesh(
+            data["D_Rs"],
+            data["betas"],
+            g,
+            shading="auto",
+            cmap="RdBu_r",
+            norm=TwoSlopeNorm(vcenter=0.0, vmin=-lim, vmax=lim),
+        )
         ax.contour(data["D_Rs"], data["betas"], g, levels=[0.0], colors="k", linewidths=1.2)
         ax.axvline(data["isotropic_threshold"], color="k", ls="--", lw=1, label="D_R = 1/30 (isotropic)")
         ax.axvline(data["threshold_sigma_b_1"], color="0.4", ls=":", lw=1, label="1/32 (with σ_b = 1)")
@@ -103,16 +120,29 @@ def key_numbers(map_seconds, n_points, baseline_per_point):
     rows = []
     thr = brentq(lambda d: st.growth_rate(0.0, d, Z), 0.0, 0.1, xtol=1e-15)
     thr_b = brentq(lambda d: st.growth_rate(0.0, d, Z, sigma_b=1.0), 0.0, 0.1, xtol=1e-15)
-    rows.append(("isotropic threshold D_R (root of Re σ at β = 0)", f"{thr:.15f}", "1/30 = 0.033333333333333"))
+    rows.append(
+        ("isotropic threshold D_R (root of Re σ at β = 0)", f"{thr:.15f}", "1/30 = 0.033333333333333")
+    )
     rows.append(("same with σ_b = 1", f"{thr_b:.15f}", "1/32 = 0.031250000000000"))
     for d in [0.01, 0.04]:
-        rows.append((f"Re σ at β = 0, D_R = {d}", f"{st.growth_rate(0.0, d, Z):.15f}", f"1/5 - 6 D_R = {0.2 - 6 * d:.15f}"))
+        rows.append(
+            (
+                f"Re σ at β = 0, D_R = {d}",
+                f"{st.growth_rate(0.0, d, Z):.15f}",
+                f"1/5 - 6 D_R = {0.2 - 6 * d:.15f}",
+            )
+        )
     for beta, d in [(0.05, 0.04), (0.1, 0.04), (0.1, 0.02), (0.2, 0.001)]:
-        rows.append((f"Re σ, k̂·ẑ = 1, β = {beta}, D_R = {d} (ξ = {st.xi_of(beta, d):g})",
-                     f"{st.growth_rate(beta, d, Z):.10f}", "> 0 (unstable)"))
+        rows.append(
+            (
+                f"Re σ, k̂·ẑ = 1, β = {beta}, D_R = {d} (ξ = {st.xi_of(beta, d):g})",
+                f"{st.growth_rate(beta, d, Z):.10f}",
+                "> 0 (unstable)",
+            )
+        )
         rows.append((f"Re σ, k̂·ẑ = 0, β = {beta}, D_R = {d}", f"{st.growth_rate(beta, d, X):.10f}", ""))
     for d in [0.01, 0.02, 0.03]:
-        b0 = brentq(lambda b: st.growth_rate(b, d, X), 1e-6, 0.5, xtol=1e-12)
+        b0 = brentq(lambda b, d=d: st.growth_rate(b, d, X), 1e-6, 0.5, xtol=1e-12)
         rows.append((f"k̂·ẑ = 0 stabilized above β at D_R = {d}", f"{b0:.8f}", "Re σ = 0"))
     # Contractile: splay instability at k ⊥ ẑ for very small D_R (largest unstable D_R).
     betas = np.linspace(1e-4, 0.06, 600)
@@ -121,13 +151,31 @@ def key_numbers(map_seconds, n_points, baseline_per_point):
         return st.growth_map(betas, [d], X, sigma_a=1.0).max()
 
     d_c = brentq(worst, 1e-4, 0.01, xtol=1e-9)
-    rows.append(("contractile, k̂·ẑ = 0: unstable only for D_R below", f"{d_c:.6f}", "splay (Simha–Ramaswamy)"))
+    rows.append(
+        ("contractile, k̂·ẑ = 0: unstable only for D_R below", f"{d_c:.6f}", "splay (Simha–Ramaswamy)")
+    )
     rows.append(("contractile, max Re σ over β at D_R = 1e-3, k̂·ẑ = 0", f"{worst(1e-3):.6f}", ""))
-    rows.append(("contractile, max Re σ, k̂·ẑ = 1, β ≤ 1, D_R ≥ 1e-4",
-                 f"{st.growth_map(np.linspace(0, 1, 101), np.geomspace(1e-4, 0.1, 31), Z, sigma_a=1.0).max():.3e}", "< 0"))
-    rows.append((f"growth_map time per point ({n_points} points, 2 maps)", f"{map_seconds / n_points * 1e6:.1f} µs", ""))
-    rows.append(("baseline: growth_rate loop, per point", f"{baseline_per_point * 1e6:.1f} µs",
-                 f"speed-up {baseline_per_point * n_points / map_seconds:.1f}x"))
+    rows.append(
+        (
+            "contractile, max Re σ, k̂·ẑ = 1, β ≤ 1, D_R ≥ 1e-4",
+            f"{st.growth_map(np.linspace(0, 1, 101), np.geomspace(1e-4, 0.1, 31), Z, sigma_a=1.0).max():.3e}",
+            "< 0",
+        )
+    )
+    rows.append(
+        (
+            f"growth_map time per point ({n_points} points, 2 maps)",
+            f"{map_seconds / n_points * 1e6:.1f} µs",
+            "",
+        )
+    )
+    rows.append(
+        (
+            "baseline: growth_rate loop, per point",
+            f"{baseline_per_point * 1e6:.1f} µs",
+            f"speed-up {baseline_per_point * n_points / map_seconds:.1f}x",
+        )
+    )
     return rows
 
 

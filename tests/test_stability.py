@@ -88,7 +88,12 @@ def test_mixed_moments_match_direct_quadrature(xi):
 
 def test_mixed_moments_at_xi_zero_are_beta_integrals():
     # <sin²> = 2/3, <cos²> = 1/3, <sin²cos²> = 2/15, <cos^6> = 1/7.
-    vals = [st.mixed_moment(1, 0, 0.0), st.mixed_moment(0, 1, 0.0), st.mixed_moment(1, 1, 0.0), st.mixed_moment(0, 3, 0.0)]
+    vals = [
+        st.mixed_moment(1, 0, 0.0),
+        st.mixed_moment(0, 1, 0.0),
+        st.mixed_moment(1, 1, 0.0),
+        st.mixed_moment(0, 3, 0.0),
+    ]
     np.testing.assert_allclose(vals, [2 / 3, 1 / 3, 2 / 15, 1 / 7], rtol=1e-15)
 
 
@@ -130,7 +135,9 @@ def test_equilibrium_distribution_is_normalized_bingham_density(xi):
 
 
 def test_equilibrium_distribution_isotropic_at_xi_zero():
-    np.testing.assert_allclose(st.equilibrium_distribution(0.0, np.linspace(0, np.pi, 7)), 1 / (4 * np.pi), rtol=1e-15)
+    np.testing.assert_allclose(
+        st.equilibrium_distribution(0.0, np.linspace(0, np.pi, 7)), 1 / (4 * np.pi), rtol=1e-15
+    )
 
 
 @pytest.mark.parametrize("beta,D_R", [(0.1, 0.01), (0.2, 0.001), (1.0, 0.04), (-0.3, 0.02)])
@@ -237,7 +244,9 @@ def splay_rate(beta, D_R, sigma_a, sigma_b=0.0):
     return flow + beta * (1 - 2 * m12 / m11) - 6 * D_R
 
 
-@pytest.mark.parametrize("beta,D_R", [(0.05, 0.04), (0.0167, 0.001), (0.3, 0.05), (0.4, 0.001), (20.0, 0.001)])
+@pytest.mark.parametrize(
+    "beta,D_R", [(0.05, 0.04), (0.0167, 0.001), (0.3, 0.05), (0.4, 0.001), (20.0, 0.001)]
+)
 @pytest.mark.parametrize("sigma_a,sigma_b", [(-1.0, 0.0), (1.0, 0.0), (-1.0, 1.0)])
 def test_splay_mode_at_k_perpendicular_matches_closed_form(beta, D_R, sigma_a, sigma_b):
     sig = st.spectrum(beta, D_R, X, sigma_a=sigma_a, sigma_b=sigma_b)
@@ -261,7 +270,9 @@ def test_passive_fiber_bending_relaxes_at_E_kz4_over_k2():
     base = -E * k * k * np.cos(alpha) ** 4
     for expect in [base, base * np.cos(alpha) ** 2]:
         assert np.min(np.abs(sig - expect)) < 1e-14
-    assert st.growth_rate(0.0, 0.05, khat, sigma_a=0.0, E=E, k=k) == pytest.approx(base * np.cos(alpha) ** 2, abs=1e-14)
+    assert st.growth_rate(0.0, 0.05, khat, sigma_a=0.0, E=E, k=k) == pytest.approx(
+        base * np.cos(alpha) ** 2, abs=1e-14
+    )
 
 
 def test_k_parallel_growth_increases_with_beta_and_beats_isotropic_threshold():
@@ -305,7 +316,9 @@ def test_growth_map_matches_pointwise_growth_rate():
         g = st.growth_map(betas, D_Rs, khat, D_T=1e-3, E=1e-3, k=2.0)
         for i, b in enumerate(betas):
             for j, d in enumerate(D_Rs):
-                assert g[i, j] == pytest.approx(st.growth_rate(b, d, khat, D_T=1e-3, E=1e-3, k=2.0), abs=1e-13)
+                assert g[i, j] == pytest.approx(
+                    st.growth_rate(b, d, khat, D_T=1e-3, E=1e-3, k=2.0), abs=1e-13
+                )
 
 
 def test_large_xi_rates_are_finite_and_continuous():
@@ -346,9 +359,13 @@ def nonlinear_rates(B, tau, khat, k, beta, D_R, sigma_a, D_T, rule):
     adv = (u @ khat)[:, None, None]
     tt = np.einsum("ni,nj->nij", tau, tau)
     dq = (
-        -adv * ds(q) + gradu @ q + q @ np.swapaxes(gradu, 1, 2) - 2 * np.einsum("nijkl,nkl->nij", s, strain)
+        -adv * ds(q)
+        + gradu @ q
+        + q @ np.swapaxes(gradu, 1, 2)
+        - 2 * np.einsum("nijkl,nkl->nij", s, strain)
         + beta * (tt @ q + q @ tt - 2 * np.einsum("nijkl,nkl->nij", s, tt))
-        - 6 * D_R * (q - np.eye(3) / 3) + D_T * ds(ds(q))
+        - 6 * D_R * (q - np.eye(3) / 3)
+        + D_T * ds(ds(q))
     )
     dtau = -adv[:, :, 0] * ds(tau) + np.einsum("nij,njk,nk->ni", np.eye(3) - tt, gradu, tau)
     return dq, dtau
@@ -435,3 +452,10 @@ def test_cli_stability_prints_growth_rates(capsys):
     rows = [line.split() for line in out.splitlines() if line.strip().startswith("|") and "0.04" in line]
     rates = [float(r[-2]) for r in rows]
     assert rates == pytest.approx([0.2 - 0.24, st.growth_rate(0.1, 0.04, Z)], abs=1e-9)
+
+
+def test_cli_stability_rejects_bad_parameters(capsys):
+    from activefiber.cli import main
+
+    assert main(["stability", "--beta", "0.1", "--D-R", "-0.01"]) == 2
+    assert "D_R must be finite and >= 0" in capsys.readouterr().err

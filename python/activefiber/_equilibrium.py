@@ -196,7 +196,11 @@ def _moments_for_linearization(xi):
     """``Q_0``, ``S_0`` and ``T_0:ẑẑ`` (the only part of the sixth moment the analysis needs)."""
     xi = np.asarray(xi, dtype=float)
     mixed = _mixed_moments(_PAIRS, xi)
-    return _moment_tensor(2, xi, mixed), _moment_tensor(4, xi, mixed), _moment_tensor(6, xi, mixed, zz_last=True)
+    return (
+        _moment_tensor(2, xi, mixed),
+        _moment_tensor(4, xi, mixed),
+        _moment_tensor(6, xi, mixed, zz_last=True),
+    )
 
 
 def equilibrium_moments(xi):
@@ -246,7 +250,9 @@ def qprime_from_bprime(xi, bprime):
     """
     q0, s0, _ = equilibrium_moments(xi)
     b = _shift_zz(np.asarray(bprime, dtype=float))
-    return np.einsum("...ijkl,...kl->...ij", s0, b) - q0 * np.einsum("...kl,...kl->...", q0, b)[..., None, None]
+    return (
+        np.einsum("...ijkl,...kl->...ij", s0, b) - q0 * np.einsum("...kl,...kl->...", q0, b)[..., None, None]
+    )
 
 
 def covariance_from_moments(q0, s0):

@@ -58,7 +58,8 @@ def _cmd_stability(args) -> int:
         khat = khat / np.linalg.norm(khat)
     try:
         rates = stability.growth_map(args.beta, args.D_R, khat, **opts)
-        spectra = stability.spectrum(*np.meshgrid(args.beta, args.D_R, indexing="ij"), khat, **opts)
+        grid = np.meshgrid(args.beta, args.D_R, indexing="ij")
+        spectra = stability.spectrum(*grid, khat, **opts) if args.spectrum else None
     except ValueError as err:
         print(f"activefiber stability: {err}", file=sys.stderr)
         return 2
@@ -86,11 +87,11 @@ def _build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_cmd_demo)
     stab = sub.add_parser("stability", help="growth rates of the coaligned fiber-suspension state")
     stab.add_argument("--beta", type=float, nargs="+", required=True, help="alignment strength(s) β")
-    stab.add_argument("--D-R", dest="D_R", type=float, nargs="+", required=True, help="rotational diffusivity(ies)")
-    stab.add_argument("--khat", type=float, nargs=3, default=[0.0, 0.0, 1.0], help="unit wave direction (default ẑ)")
+    stab.add_argument("--D-R", dest="D_R", type=float, nargs="+", required=True, help="rotational diffusivity")
+    stab.add_argument("--khat", type=float, nargs=3, default=[0.0, 0.0, 1.0], help="unit wave direction")
     stab.add_argument("--normalize", action="store_true", help="scale --khat to unit length")
-    stab.add_argument("--sigma-a", dest="sigma_a", type=float, default=-1.0, help="-1 extensile, +1 contractile")
-    stab.add_argument("--sigma-b", dest="sigma_b", type=float, default=0.0, help="constraint stress coefficient")
+    stab.add_argument("--sigma-a", dest="sigma_a", type=float, default=-1.0, help="sign of α (-1: pushers)")
+    stab.add_argument("--sigma-b", dest="sigma_b", type=float, default=0.0, help="constraint stress σ_b")
     stab.add_argument("--D-T", dest="D_T", type=float, default=0.0, help="translational diffusivity")
     stab.add_argument("--E", type=float, default=0.0, help="fiber bending modulus")
     stab.add_argument("--k", type=float, default=1.0, help="wavenumber |k|")

@@ -36,14 +36,14 @@ import numpy as np
 from ._equilibrium import (
     TRACELESS_BASIS,
     _moments_for_linearization,
-    covariance_from_moments,
-    sprime_zz_from_moments,
     bprime_from_qprime,
+    covariance_from_moments,
     equilibrium_distribution,
     equilibrium_moments,
     mixed_moment,
     qprime_from_bprime,
     sprime_from_bprime,
+    sprime_zz_from_moments,
 )
 
 __all__ = [
@@ -109,7 +109,9 @@ def _check_khat(khat):
         raise ValueError(f"khat must be a finite 3-vector, got {khat!r}")
     norm = float(np.linalg.norm(k))
     if abs(norm - 1.0) > _KHAT_UNIT_TOL:
-        raise ValueError(f"khat must be a unit vector (|khat| = 1 within {_KHAT_UNIT_TOL:g}), got |khat| = {norm!r}")
+        raise ValueError(
+            f"khat must be a unit vector (|khat| = 1 within {_KHAT_UNIT_TOL:g}), got |khat| = {norm!r}"
+        )
     return k / norm
 
 
@@ -121,7 +123,9 @@ def _check_parameters(beta, D_R, khat, sigma_a, sigma_b, D_T, E, k):
     if not np.all(np.isfinite(D_R)) or np.any(D_R < 0):
         raise ValueError(f"D_R must be finite and >= 0, got {D_R!r}")
     if np.any((D_R == 0) & (beta != 0)):
-        raise ValueError("D_R = 0 with beta != 0 makes ξ = β/(2 D_R) infinite: D_R must be > 0 when beta != 0")
+        raise ValueError(
+            "D_R = 0 with beta != 0 makes ξ = β/(2 D_R) infinite: D_R must be > 0 when beta != 0"
+        )
     scalars = dict(
         sigma_a=_check_scalar("sigma_a", sigma_a),
         sigma_b=_check_scalar("sigma_b", sigma_b, minimum=0.0),
@@ -190,11 +194,10 @@ def _rates(beta, D_R, khat, sigma_a, sigma_b, D_T, E, k):
     q0n = q0[..., None, :, :]
     zt = _Z[:, None] * tc[:, None, :] + tc[:, :, None] * _Z[None, :]  # ẑτ' + τ'ẑ, (7, 3, 3)
     zz = np.outer(_Z, _Z)
-    flow = gradu @ q0n + q0n @ np.swapaxes(gradu, -1, -2) - 2 * np.einsum("...ijkl,...nkl->...nij", s0, strain)
-    align = (
-        zt @ q0n + q0n @ zt + zz @ qc + qc @ zz - 2 * spzz
-        - 2 * np.einsum("...ijkl,nkl->...nij", s0, zt)
+    flow = (
+        gradu @ q0n + q0n @ np.swapaxes(gradu, -1, -2) - 2 * np.einsum("...ijkl,...nkl->...nij", s0, strain)
     )
+    align = zt @ q0n + q0n @ zt + zz @ qc + qc @ zz - 2 * spzz - 2 * np.einsum("...ijkl,nkl->...nij", s0, zt)
     relax = (6 * D_R + D_T * k * k)[..., None, None, None] * qc
     dq = flow + b * align - relax
     dtau = 1j * kz * np.einsum("ij,...nj->...ni", _PERP, u)
@@ -277,7 +280,10 @@ def _growth(beta, D_R, khat, p):
     beta, D_R = np.broadcast_arrays(beta, D_R)
     if beta.size > _CHUNK:
         flat_b, flat_d = beta.ravel(), D_R.ravel()
-        parts = [_growth_batch(flat_b[i : i + _CHUNK], flat_d[i : i + _CHUNK], khat, p) for i in range(0, beta.size, _CHUNK)]
+        parts = [
+            _growth_batch(flat_b[i : i + _CHUNK], flat_d[i : i + _CHUNK], khat, p)
+            for i in range(0, beta.size, _CHUNK)
+        ]
         return np.concatenate(parts).reshape(beta.shape)
     return _growth_batch(beta, D_R, khat, p)
 
