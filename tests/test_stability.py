@@ -262,6 +262,21 @@ def test_fiber_modes_are_exactly_neutral_when_decoupled():
     assert np.min(np.abs(st.spectrum(0.2, 0.03, OBLIQUE))) > 1e-3
 
 
+def test_rigid_local_rotation_is_neutral_at_45_degrees():
+    # τ' = x̂, Q' = (q_∥ - q_⊥)(x̂ẑ + ẑx̂): no fiber force, no alignment torque, and the active
+    # force ∝ x̂ cos α + ẑ sin α is a pure gradient (∥ k) only at α = 45°.
+    beta, D_R = 0.2, 0.03
+    q0, _, _ = st.equilibrium_moments(st.xi_of(beta, D_R))
+    v = np.zeros(7)
+    v[2] = np.sqrt(2) * (q0[2, 2] - q0[0, 0])  # coordinate on (xz + zx)/√2
+    v[5] = 1.0
+    for alpha, neutral in [(np.pi / 4, True), (0.5, False)]:
+        khat = np.array([np.sin(alpha), 0.0, np.cos(alpha)])
+        for sigma_a in (-1.0, 1.0):
+            lv = st.linear_operator(beta, D_R, khat, sigma_a=sigma_a) @ v
+            assert np.abs(lv).max() < 1e-15 if neutral else np.abs(lv).max() > 1e-3
+
+
 def test_passive_fiber_bending_relaxes_at_E_kz4_over_k2():
     # σ_a = 0, β = 0: η_t = u, k²u = P f, f = -E k_z⁴ η: rates -E k² cos⁴α {cos²α, 1}.
     alpha, E, k = 0.4, 1e-2, 3.0
