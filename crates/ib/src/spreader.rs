@@ -1,0 +1,458 @@
+//! Spreading and interpolation for one point set, with weights computed once per point.
+//!
+//! Parallel and deterministic: points are binned (stable counting sort) into tiles of the x–y
+//! plane whose sides are at least the kernel width. Tiles get one of four colours by the
+//! parity of their x and y tile indices; tiles of one colour touch disjoint nodes, so the
+//! colours are spread one after the other, each colour's tiles in parallel, writing straight
+//! into the field. Every node therefore receives its contributions in a fixed order (colour,
+//! then point order within the tile) that depends on the grid and kernel only, never on the
+//! number of threads or the scheduling. Interpolation only reads the field and is parallel
+//! over points.
+
+use crate::kernels::{Kernel, MAX_WIDTH};
+use crate::IbError;
+use activefiber_grid::{Grid, NodeKind};
+use rayon::prelude::*;
+
+/// Where the components of spread values live on the MAC grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Placement {
+    /// Every component on the same nodes: a `(c, n, n, n)` field.
+    Nodes(NodeKind),
+    /// A vector on the staggered faces: component `d` on the faces normal to `d`, a
+    /// `(3, n, n, n)` field (forces, velocities).
+    Faces,
+}
+
+impl Placement {
+    /// Parse `"center"`, `"face_x"`, `"face_y"`, `"face_z"` or `"faces"`.
+    pub fn from_name(name: &str) -> Result<Self, IbError> {
+        if name == "faces" {
+            return Ok(Placement::Faces);
+        }
+        NodeKind::from_name(name)
+            .map(Placement::Nodes)
+            .ok_or_else(|| IbError::UnknownPlacement(name.to_string()))
+    }
+
+    /// Node offsets (in cells, along x, y, z) of the weight sets this placement needs: one set
+    /// for `Nodes`; centre offsets (set 0) and face offsets (set 1) for `Faces`.
+    fn offsets(self) -> Vec<[f64; 3]> {
+        match self {
+            Placement::Nodes(kind) => vec![[kind.offset(0), kind.offset(1), kind.offset(2)]],
+            Placement::Faces => vec![[0.5; 3], [0.0; 3]],
+        }
+    }
+}
+
+/// A raw pointer to the field being spread into, shared by the tasks of one colour.
+#[derive(Clone, Copy)]
+struct FieldPtr(*mut f64);
+// SAFETY: tasks of one colour write disjoint nodes (see `Spreader::spread`).
+unsafe impl Send for FieldPtr {}
+unsafe impl Sync for FieldPtr {}
+impl FieldPtr {
+    #[inline]
+    fn get(self) -> *mut f64 {
+        self.0
+    }
+}
+
+/// Precomputed weights and tiles of one point set for one grid, kernel and placement.
+///
+/// Build once, call [`Spreader::set_points`] whenever the points move (buffers are reused), then
+/// [`Spreader::spread`] / [`Spreader::interpolate`] as often as needed.
+pub struct Spreader {
+    grid: Grid,
+    kernel: &'static dyn Kernel,
+    placement: Placement,
+    offsets: Vec<[f64; 3]>,
+    npoints: usize,
+    /// Per point, per weight set, per axis: `P` weights (`npoints * sets * 3 * P`).
+    weights: Vec<f64>,
+    /// Per point, per weight set, per axis: wrapped index of the first node touched.
+    first: Vec<u32>,
+    /// Tile of each x (resp. y) cell index, and the number of tiles along x and y.
+    tile_of: Vec<u32>,
+    tiles: usize,
+    /// Tiles of each colour (parity of the x and y tile indices).
+    colour_tiles: [Vec<usize>; 4],
+    /// Point indices grouped by tile (CSR): `members[start[t]..start[t + 1]]`.
+    start: Vec<usize>,
+    members: Vec<u32>,
+    tile_key: Vec<u32>,
+    fill: Vec<usize>,
+}
+
+impl Spreader {
+    /// An empty spreader (no points) for `grid`, `kernel` and `placement`.
+    pub fn new(grid: Grid, kernel: &'static dyn Kernel, placement: Placement) -> Self {
+        let n = grid.n();
+        let p = kernel.width();
+        assert!(p % 2 == 0 && p <= MAX_WIDTH, "kernel {} has unsupported width {p}", kernel.name());
+        // Tiles per axis: an even number with every tile at least p = 2s cells wide. A point in
+        // centre cell c touches nodes c - s ..= c + s along an axis (centre or face offsets), so
+        // a tile [a, b) touches a - s ..= b - 1 + s, and tiles two apart (with a tile of >= 2s
+        // cells between them) touch disjoint nodes; even counts keep this across the wrap.
+        let mut tiles = 2 * (n / (2 * p));
+        if tiles < 2 {
+            tiles = 1;
+        }
+        let tile_of = (0..n).map(|i| (i * tiles / n) as u32).collect();
+        let colour_tiles = std::array::from_fn(|colour| {
+            (0..tiles * tiles)
+                .filter(|t| (t / tiles) % 2 == colour / 2 && (t % tiles) % 2 == colour % 2)
+                .collect()
+        });
+        Spreader {
+            grid,
+            kernel,
+            placement,
+            offsets: placement.offsets(),
+            npoints: 0,
+            weights: Vec::new(),
+            first: Vec::new(),
+            tile_of,
+            tiles,
+            colour_tiles,
+            start: vec![0; tiles * tiles + 1],
+            members: Vec::new(),
+            tile_key: Vec::new(),
+            fill: Vec::new(),
+        }
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    pub fn kernel(&self) -> &'static dyn Kernel {
+        self.kernel
+    }
+    pub fn placement(&self) -> Placement {
+        self.placement
+    }
+    /// Number of points currently set.
+    pub fn len(&self) -> usize {
+        self.npoints
+    }
+    pub fn is_empty(&self) -> bool {
+        self.npoints == 0
+    }
+    /// Number of components a field for this placement has given `c` point components.
+    fn check_components(&self, c: usize) -> Result<(), IbError> {
+        match (self.placement, c) {
+            (_, 0) => Err(IbError::NoComponents),
+            (Placement::Faces, c) if c != 3 => Err(IbError::StaggeredComponents(c)),
+            _ => Ok(()),
+        }
+    }
+
+    /// Set the points, `points[3m..3m+3]` = `X_m` (any real coordinates; wrapped periodically).
+    /// Computes and stores every weight; no allocation when the count does not grow.
+    pub fn set_points(&mut self, points: &[f64]) -> Result<(), IbError> {
+        if points.len() % 3 != 0 {
+            return Err(IbError::Length {
+                name: "points",
+                got: points.len(),
+                expected: 3 * (points.len() / 3),
+                what: "3 coordinates per point".into(),
+            });
+        }
+        if let Some(i) = points.iter().position(|v| !v.is_finite()) {
+            let m = i / 3;
+            let [x, y, z] = [points[3 * m], points[3 * m + 1], points[3 * m + 2]];
+            return Err(IbError::NonFinitePoint { index: m, x, y, z });
+        }
+        let m = points.len() / 3;
+        let p = self.kernel.width();
+        let sets = self.offsets.len();
+        self.npoints = m;
+        self.weights.resize(m * sets * 3 * p, 0.0);
+        self.first.resize(m * sets * 3, 0);
+        self.tile_key.resize(m, 0);
+        let (n, inv_h, half) = (self.grid.n(), 1.0 / self.grid.h(), 0.5 * self.grid.length());
+        let s = p / 2;
+        let kernel = self.kernel;
+        let offsets = &self.offsets;
+        let tile_of = &self.tile_of;
+        let tiles = self.tiles;
+        self.weights
+            .par_chunks_mut(sets * 3 * p)
+            .zip(self.first.par_chunks_mut(sets * 3))
+            .zip(self.tile_key.par_iter_mut())
+            .zip(points.par_chunks(3))
+            .for_each(|(((w, first), key), x)| {
+                let mut cell = [0usize; 2];
+                for (set, off) in offsets.iter().enumerate() {
+                    for a in 0..3 {
+                        let u = (x[a] + half) * inv_h - off[a];
+                        let mut base = u.floor();
+                        let mut t = u - base;
+                        if t >= 1.0 {
+                            t -= 1.0;
+                            base += 1.0;
+                        }
+                        let slot = set * 3 + a;
+                        kernel.weights(t, &mut w[slot * p..(slot + 1) * p]);
+                        let lo = (base as i64 - (s as i64 - 1)).rem_euclid(n as i64);
+                        first[slot] = lo as u32;
+                        if a < 2 && set == 0 {
+                            // Centre cell of the point along x and y (offset 0.5), for tiling.
+                            let c = ((x[a] + half) * inv_h).floor() as i64;
+                            cell[a] = c.rem_euclid(n as i64) as usize;
+                        }
+                    }
+                }
+                *key = tile_of[cell[0]] * tiles as u32 + tile_of[cell[1]];
+            });
+        // Stable counting sort of the points by tile.
+        self.start.iter_mut().for_each(|v| *v = 0);
+        for &k in &self.tile_key {
+            self.start[k as usize + 1] += 1;
+        }
+        for t in 0..tiles * tiles {
+            self.start[t + 1] += self.start[t];
+        }
+        self.members.resize(m, 0);
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start);
+        for (i, &k) in self.tile_key.iter().enumerate() {
+            self.members[self.fill[k as usize]] = i as u32;
+            self.fill[k as usize] += 1;
+        }
+        Ok(())
+    }
+
+    /// `out = S[w Φ]`: spread `values` (`len() × c`, row-major) times the optional per-point
+    /// `weights` into `out` (`c × n³`, overwritten). Each node of `out` is
+    /// `Σ_m w_m Φ_m δ_h(x - X_m)` with `δ_h = h⁻³ φφφ`.
+    pub fn spread(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
+        self.check_components(c)?;
+        self.check_len("values", values.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
+        if let Some(w) = weights {
+            self.check_len("weights", w.len(), self.npoints, "one weight per point".into())?;
+        }
+        let size = self.grid.size();
+        self.check_len("field", out.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
+        out.par_iter_mut().for_each(|v| *v = 0.0);
+        let ptr = FieldPtr(out.as_mut_ptr());
+        let scale = self.grid.h().powi(-3);
+        for ids in &self.colour_tiles {
+            ids.par_iter().for_each(|&t| {
+                for &i in &self.members[self.start[t]..self.start[t + 1]] {
+                    let i = i as usize;
+                    let wm = scale * weights.map_or(1.0, |w| w[i]);
+                    // SAFETY: `ptr` points to `c * size` doubles; every index below is
+                    // `comp * size + idx` with `idx < size`. Tiles of one colour are separated
+                    // by a full tile (>= width cells) along x or y, and a point touches only
+                    // nodes within width/2 cells of its own tile, so concurrent tasks write
+                    // disjoint nodes.
+                    unsafe { self.spread_point(ptr.get(), i, &values[i * c..(i + 1) * c], wm) };
+                }
+            });
+        }
+        Ok(())
+    }
+
+    /// `out = S*[field]`: interpolate `field` (`c × n³`) to every point, `out` (`len() × c`).
+    /// Each value is `Σ_x u(x) φφφ`, the exact adjoint of [`Spreader::spread`] in the sense
+    /// `<S F, u>_grid h³ = <F, S* u>`.
+    pub fn interpolate(&self, field: &[f64], c: usize, out: &mut [f64]) -> Result<(), IbError> {
+        self.check_components(c)?;
+        let size = self.grid.size();
+        self.check_len("field", field.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
+        self.check_len("out", out.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
+        out.par_chunks_mut(c).enumerate().with_min_len(64).for_each(|(i, o)| self.interpolate_point(field, i, o));
+        Ok(())
+    }
+
+    fn check_len(&self, name: &'static str, got: usize, expected: usize, what: String) -> Result<(), IbError> {
+        if got == expected {
+            Ok(())
+        } else {
+            Err(IbError::Length { name, got, expected, what })
+        }
+    }
+
+    /// Weights and first node of point `i` along every axis for component `comp`.
+    #[inline]
+    fn stencil(&self, i: usize, comp: usize) -> ([&[f64]; 3], [usize; 3]) {
+        let p = self.kernel.width();
+        let sets = self.offsets.len();
+        let set_of = |a: usize| match self.placement {
+            Placement::Faces if a == comp => 1,
+            _ => 0,
+        };
+        let mut w: [&[f64]; 3] = [&[]; 3];
+        let mut f = [0usize; 3];
+        for a in 0..3 {
+            let slot = (i * sets + set_of(a)) * 3 + a;
+            w[a] = &self.weights[slot * p..(slot + 1) * p];
+            f[a] = self.first[slot] as usize;
+        }
+        (w, f)
+    }
+
+    /// # Safety
+    /// `field` must point to `c * n³` doubles that no other thread touches near point `i`.
+    #[inline]
+    unsafe fn spread_point(&self, field: *mut f64, i: usize, v: &[f64], scale: f64) {
+        let size = self.grid.size();
+        match self.placement {
+            Placement::Nodes(_) => {
+                let (w, f) = self.stencil(i, 0);
+                // SAFETY: forwarded from the caller.
+                unsafe { dispatch_splat(self.kernel.width(), self.grid.n(), field, size, w, f, v, scale) };
+            }
+            Placement::Faces => {
+                for (comp, vc) in v.iter().enumerate() {
+                    let (w, f) = self.stencil(i, comp);
+                    // SAFETY: component `comp` starts `comp * size` doubles in.
+                    unsafe {
+                        let base = field.add(comp * size);
+                        dispatch_splat(self.kernel.width(), self.grid.n(), base, size, w, f, std::slice::from_ref(vc), scale)
+                    };
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn interpolate_point(&self, field: &[f64], i: usize, out: &mut [f64]) {
+        let (n, size, p) = (self.grid.n(), self.grid.size(), self.kernel.width());
+        match self.placement {
+            Placement::Nodes(_) => {
+                let (w, f) = self.stencil(i, 0);
+                gather(p, n, field, size, w, f, out);
+            }
+            Placement::Faces => {
+                for comp in 0..3 {
+                    let (w, f) = self.stencil(i, comp);
+                    gather(p, n, &field[comp * size..(comp + 1) * size], size, w, f, &mut out[comp..comp + 1]);
+                }
+            }
+        }
+    }
+}
+
+/// Wrapped node indices `first, first + 1, ...` along one axis.
+#[inline(always)]
+fn wrapped<const P: usize>(first: usize, n: usize) -> [usize; P] {
+    let mut idx = [0usize; P];
+    for (k, v) in idx.iter_mut().enumerate() {
+        let j = first + k;
+        *v = if j >= n { j - n } else { j };
+    }
+    idx
+}
+
+/// Add `scale * φφφ * v[comp]` to the `P³` nodes of one point, every component.
+///
+/// # Safety
+/// `field` must point to `v.len() * size` doubles, none of which another thread accesses for
+/// the nodes touched here.
+#[inline(always)]
+unsafe fn splat<const P: usize>(n: usize, field: *mut f64, size: usize, w: [&[f64]; 3], f: [usize; 3], v: &[f64], scale: f64) {
+    let (ix, iy, iz) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n), wrapped::<P>(f[2], n));
+    let wz: [f64; P] = std::array::from_fn(|k| w[2][k]);
+    for a in 0..P {
+        let wa = scale * w[0][a];
+        for b in 0..P {
+            let wab = wa * w[1][b];
+            let row = (ix[a] * n + iy[b]) * n;
+            for (comp, &vc) in v.iter().enumerate() {
+                let q = wab * vc;
+                // SAFETY: `row + iz[k] < size` and `comp < v.len()`; exclusivity from caller.
+                unsafe {
+                    let base = field.add(comp * size + row);
+                    for k in 0..P {
+                        *base.add(iz[k]) += q * wz[k];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `out[comp] = Σ φφφ field[comp]` over the `P³` nodes of one point.
+#[inline(always)]
+fn gather_p<const P: usize>(n: usize, field: &[f64], size: usize, w: [&[f64]; 3], f: [usize; 3], out: &mut [f64]) {
+    let (ix, iy, iz) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n), wrapped::<P>(f[2], n));
+    let wz: [f64; P] = std::array::from_fn(|k| w[2][k]);
+    for (comp, o) in out.iter_mut().enumerate() {
+        let fc = &field[comp * size..(comp + 1) * size];
+        let mut acc = 0.0;
+        for a in 0..P {
+            let mut acc_a = 0.0;
+            for b in 0..P {
+                let row = &fc[(ix[a] * n + iy[b]) * n..][..n];
+                let mut acc_b = 0.0;
+                for k in 0..P {
+                    acc_b += row[iz[k]] * wz[k];
+                }
+                acc_a += acc_b * w[1][b];
+            }
+            acc += acc_a * w[0][a];
+        }
+        *o = acc;
+    }
+}
+
+/// Monomorphize the per-point loops for every width a kernel may have.
+macro_rules! by_width {
+    ($p:expr, $f:ident, $($arg:expr),*) => {
+        match $p {
+            2 => $f::<2>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            8 => $f::<8>($($arg),*),
+            p => unreachable!("kernel width {p} is not compiled (see MAX_WIDTH)"),
+        }
+    };
+}
+
+/// # Safety
+/// As for [`splat`].
+#[inline]
+unsafe fn dispatch_splat(p: usize, n: usize, field: *mut f64, size: usize, w: [&[f64]; 3], f: [usize; 3], v: &[f64], scale: f64) {
+    // SAFETY: forwarded.
+    unsafe { by_width!(p, splat, n, field, size, w, f, v, scale) }
+}
+
+#[inline]
+fn gather(p: usize, n: usize, field: &[f64], size: usize, w: [&[f64]; 3], f: [usize; 3], out: &mut [f64]) {
+    by_width!(p, gather_p, n, field, size, w, f, out)
+}
+
+/// One-shot `S[w Φ]` for `points` (`M × 3`) and `values` (`M × c`); returns the `c × n³` field.
+pub fn spread(
+    grid: Grid,
+    kernel: &'static dyn Kernel,
+    placement: Placement,
+    points: &[f64],
+    values: &[f64],
+    c: usize,
+    weights: Option<&[f64]>,
+) -> Result<Vec<f64>, IbError> {
+    let mut sp = Spreader::new(grid, kernel, placement);
+    sp.set_points(points)?;
+    let mut out = vec![0.0; c * grid.size()];
+    sp.spread(values, c, weights, &mut out)?;
+    Ok(out)
+}
+
+/// One-shot `S*[u]` of `field` (`c × n³`) at `points` (`M × 3`); returns `M × c` values.
+pub fn interpolate(
+    grid: Grid,
+    kernel: &'static dyn Kernel,
+    placement: Placement,
+    field: &[f64],
+    c: usize,
+    points: &[f64],
+) -> Result<Vec<f64>, IbError> {
+    let mut sp = Spreader::new(grid, kernel, placement);
+    sp.set_points(points)?;
+    let mut out = vec![0.0; c * sp.len()];
+    sp.interpolate(field, c, &mut out)?;
+    Ok(out)
+}
