@@ -77,5 +77,53 @@ class PeriodicGrid:
         """
         return self._core.solve_helmholtz(g, float(kappa))
 
+    def spread(self, points, values, kind: str = "center", kernel: str = "bkp6", weights=None) -> np.ndarray:
+        """Spread point values onto the grid: ``S[w Φ](x) = Σ_m w_m Φ_m δ_h(x - X_m)``.
+
+        Parameters
+        ----------
+        points : ndarray, shape (M, 3)
+            Point positions (wrapped periodically; NaN or inf raise ``ValueError``).
+        values : ndarray, shape (M,) or (M, c)
+            Point values Φ_m (scalars, vectors, or symmetric tensors as 6 components in the
+            order of ``SYM_COMPONENTS``).
+        kind : str
+            ``"center"``, ``"face_x"``, ``"face_y"``, ``"face_z"`` (every component there) or
+            ``"faces"`` (3 components, component d on the faces normal to d).
+        kernel : str
+            ``"bkp6"`` (default) or ``"peskin4"``.
+        weights : ndarray, shape (M,), optional
+            Per-point quadrature weights multiplying the values.
+
+        Returns
+        -------
+        ndarray, shape (n, n, n) or (c, n, n, n)
+            A density (per unit volume): its sum times ``h³`` is ``Σ_m w_m Φ_m``.
+
+        See ``activefiber.ib.Spreader`` to reuse the weights of a point set across calls.
+        """
+        from .ib import Spreader
+
+        return Spreader(self, kind, kernel, points).spread(values, weights)
+
+    def interpolate(self, field, points, kind: str = "center", kernel: str = "bkp6") -> np.ndarray:
+        """Interpolate a field at points: ``S*[u](X) = Σ_x u(x) δ_h(x - X) h³``, adjoint of
+        :meth:`spread` (``<S Φ, u> h³ = <Φ, S* u>``).
+
+        Parameters
+        ----------
+        field : ndarray, shape (n, n, n) or (c, n, n, n)
+        points : ndarray, shape (M, 3)
+        kind, kernel : str
+            As for :meth:`spread`.
+
+        Returns
+        -------
+        ndarray, shape (M,) or (M, c)
+        """
+        from .ib import Spreader
+
+        return Spreader(self, kind, kernel, points).interpolate(field)
+
     def __repr__(self) -> str:
         return f"PeriodicGrid(n={self.n}, length={self.length})"

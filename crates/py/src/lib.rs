@@ -11,6 +11,7 @@ mod arrays;
 mod call;
 mod errors;
 mod grid;
+mod ib;
 mod threads;
 
 #[pymodule]
@@ -18,5 +19,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     threads::register(m)?;
     grid::register(m)?;
+    ib::register(m)?;
     Ok(())
 }

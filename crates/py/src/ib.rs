@@ -1,0 +1,150 @@
+//! `Spreader` and the kernel functions: the immersed-boundary layer (crate `activefiber-ib`).
+
+use crate::arrays::{check_shape, f64_array};
+use crate::call::detached;
+use crate::errors::{Kind, ToPyErr};
+use crate::grid::PyPeriodicGrid;
+use activefiber_ib::{IbError, Placement, Spreader, KERNELS};
+use ndarray::{ArrayD, IxDyn};
+use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use std::sync::Mutex;
+
+impl ToPyErr for IbError {
+    fn kind(&self) -> Kind {
+        Kind::InvalidInput
+    }
+    fn message(&self) -> String {
+        self.to_string()
+    }
+}
+
+fn ib_err(e: IbError) -> PyErr {
+    crate::errors::to_pyerr(e)
+}
+
+/// Spreading and interpolation for one point set on one grid, kind and kernel.
+#[pyclass(name = "Spreader", module = "activefiber._engine", frozen)]
+pub struct PySpreader {
+    inner: Mutex<Spreader>,
+    kind: String,
+}
+
+impl PySpreader {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Spreader> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+#[pymethods]
+impl PySpreader {
+    #[new]
+    fn new(grid: PyRef<'_, PyPeriodicGrid>, kind: &str, kernel: &str) -> PyResult<Self> {
+        let placement = Placement::from_name(kind).map_err(ib_err)?;
+        let kernel = activefiber_ib::kernel(kernel).map_err(ib_err)?;
+        Ok(PySpreader { inner: Mutex::new(Spreader::new(grid.grid, kernel, placement)), kind: kind.to_string() })
+    }
+
+    #[getter]
+    fn kind(&self) -> String {
+        self.kind.clone()
+    }
+    #[getter]
+    fn kernel(&self) -> &'static str {
+        self.lock().kernel().name()
+    }
+    fn __len__(&self) -> usize {
+        self.lock().len()
+    }
+
+    /// Set the points, shape `(M, 3)`; computes every weight once.
+    fn set_points(&self, py: Python<'_>, points: &Bound<'_, PyAny>) -> PyResult<()> {
+        let points = f64_array(points, "points")?;
+        check_shape("points", points.shape(), &[None, Some(3)], "(M, 3)")?;
+        let ps = points.as_slice().expect("checked contiguous");
+        detached(py, || self.lock().set_points(ps))
+    }
+
+    /// Spread `values` of shape `(M,)` or `(M, c)` (times `weights`, shape `(M,)`).
+    #[pyo3(signature = (values, weights=None))]
+    fn spread<'py>(&self, py: Python<'py>, values: &Bound<'py, PyAny>, weights: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let values = f64_array(values, "values")?;
+        let weights = weights.map(|w| f64_array(w, "weights")).transpose()?;
+        let m = self.lock().len();
+        let n = self.lock().grid().n();
+        let shape = values.shape().to_vec();
+        let c = match shape.as_slice() {
+            [mm] if *mm == m => 1,
+            [mm, c] if *mm == m => *c,
+            _ => return Err(PyValueError::new_err(format!("values: shape {shape:?} is not allowed; expected ({m},) or ({m}, c) for the {m} points set"))),
+        };
+        if let Some(w) = &weights {
+            check_shape("weights", w.shape(), &[Some(m)], &format!("({m},)"))?;
+        }
+        let out_shape: Vec<usize> = if shape.len() == 1 { vec![n, n, n] } else { vec![c, n, n, n] };
+        let vs = values.as_slice().expect("checked contiguous");
+        let ws = weights.as_ref().map(|w| w.as_slice().expect("checked contiguous"));
+        let field = detached(py, || {
+            let mut field = ArrayD::<f64>::zeros(IxDyn(&out_shape));
+            self.lock().spread(vs, c, ws, field.as_slice_mut().expect("fresh array"))?;
+            Ok::<_, IbError>(field)
+        })?;
+        Ok(field.into_pyarray(py))
+    }
+
+    /// Interpolate `field` of shape `(n, n, n)` or `(c, n, n, n)` to the points.
+    fn interpolate<'py>(&self, py: Python<'py>, field: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let field = f64_array(field, "field")?;
+        let m = self.lock().len();
+        let n = self.lock().grid().n();
+        let shape = field.shape().to_vec();
+        let c = match shape.as_slice() {
+            [a, b, d] if [*a, *b, *d] == [n, n, n] => 1,
+            [c, a, b, d] if [*a, *b, *d] == [n, n, n] => *c,
+            _ => return Err(PyValueError::new_err(format!("field: shape {shape:?} is not allowed; expected ({n}, {n}, {n}) or (c, {n}, {n}, {n})"))),
+        };
+        let out_shape: Vec<usize> = if shape.len() == 3 { vec![m] } else { vec![m, c] };
+        let fs = field.as_slice().expect("checked contiguous");
+        let out = detached(py, || {
+            let mut out = ArrayD::<f64>::zeros(IxDyn(&out_shape));
+            self.lock().interpolate(fs, c, out.as_slice_mut().expect("fresh array"))?;
+            Ok::<_, IbError>(out)
+        })?;
+        Ok(out.into_pyarray(py))
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.lock();
+        format!("Spreader(kind={:?}, kernel={:?}, points={})", self.kind, s.kernel().name(), s.len())
+    }
+}
+
+/// φ(r) of kernel `name`, elementwise over an array of any shape (r in grid spacings).
+#[pyfunction]
+fn kernel_phi<'py>(py: Python<'py>, name: &str, r: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let k = activefiber_ib::kernel(name).map_err(ib_err)?;
+    let r = f64_array(r, "r")?;
+    let out = r.as_array().mapv(|x| k.phi(x));
+    Ok(out.into_pyarray(py))
+}
+
+/// Width (nodes per axis) of kernel `name`.
+#[pyfunction]
+fn kernel_width(name: &str) -> PyResult<usize> {
+    Ok(activefiber_ib::kernel(name).map_err(ib_err)?.width())
+}
+
+/// Names of the registered kernels, the default first.
+#[pyfunction]
+fn kernel_names() -> Vec<&'static str> {
+    KERNELS.iter().map(|k| k.name()).collect()
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySpreader>()?;
+    m.add_function(wrap_pyfunction!(kernel_phi, m)?)?;
+    m.add_function(wrap_pyfunction!(kernel_width, m)?)?;
+    m.add_function(wrap_pyfunction!(kernel_names, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,191 @@
+"""Immersed-boundary layer: regularized delta kernels, spreading and interpolation.
+
+Conventions (lengths in the box's units, ``h`` the grid spacing)::
+
+    δ_h(x)        = h⁻³ φ(x/h) φ(y/h) φ(z/h)
+    S[Φ](x)       = Σ_m Φ_m δ_h(x - X_m)          (Φ_m already carries its quadrature weight)
+    S*[u](X)      = Σ_x u(x) δ_h(x - X) h³
+    <S Φ, u>_grid h³ = <Φ, S* u>                  (exact: the same weights both ways)
+
+Kernels: ``"bkp6"`` (default), the 6-point C³ kernel of Bao, Kaiser & Peskin (J. Comput. Phys.
+2016), and ``"peskin4"``, the classic 4-point Peskin kernel. Node kinds: ``"center"``,
+``"face_x"``, ``"face_y"``, ``"face_z"`` (every component on those nodes) and ``"faces"`` (a
+vector with component ``d`` on the faces normal to ``d``, as forces and velocities are stored).
+Points outside the box are wrapped periodically.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _engine
+
+DEFAULT_KERNEL = "bkp6"
+KINDS = ("center", "face_x", "face_y", "face_z", "faces")
+
+#: Periodic (Hasimoto) correction of the self-mobility of a sphere of radius a in a cubic box of
+#: side ℓ: ``μ = (1 - HASIMOTO[0] a/ℓ + HASIMOTO[1] (a/ℓ)³) / (6π a)`` (viscosity 1).
+HASIMOTO = (2.837297, 4.18879)
+
+
+def kernel_names() -> list[str]:
+    """Names of the registered kernels, the default first."""
+    return list(_engine.kernel_names())
+
+
+class Kernel:
+    """A 1-D kernel φ(r), r in grid spacings; call it on an array of any shape.
+
+    Attributes
+    ----------
+    name : str
+    width : int
+        Nodes touched per axis (support ``|r| < width/2``).
+    """
+
+    def __init__(self, name: str):
+        self.width = _engine.kernel_width(name)
+        self.name = name
+
+    @property
+    def support(self) -> float:
+        """Half-width of the support in grid spacings."""
+        return self.width / 2
+
+    def __call__(self, r):
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        out = _engine.kernel_phi(self.name, r)
+        return float(out) if out.ndim == 0 else out
+
+    def __repr__(self) -> str:
+        return f"Kernel({self.name!r}, width={self.width})"
+
+
+def kernel(name: str = DEFAULT_KERNEL) -> Kernel:
+    """The kernel registered as ``name`` (``"bkp6"`` or ``"peskin4"``), a vectorized φ(r)."""
+    return Kernel(name)
+
+
+class Spreader:
+    """Spreading and interpolation for one point set, reused across calls.
+
+    The weights of every point are computed once by :meth:`set_points` (call it again when the
+    points move; buffers are reused) and shared by all components and by both directions.
+    Spreading is parallel and its result does not depend on the number of threads.
+
+    Parameters
+    ----------
+    grid : activefiber.grid.PeriodicGrid
+    kind : str
+        One of ``KINDS``; ``"faces"`` needs 3 components.
+    kernel : str
+        Kernel name.
+    points : ndarray, shape (M, 3), optional
+        Initial points.
+    """
+
+    def __init__(self, grid, kind: str = "center", kernel: str = DEFAULT_KERNEL, points=None):
+        self.grid = grid
+        self._core = _engine.Spreader(grid._core, kind, kernel)
+        if points is not None:
+            self.set_points(points)
+
+    @property
+    def kind(self) -> str:
+        return self._core.kind
+
+    @property
+    def kernel(self) -> str:
+        return self._core.kernel
+
+    def __len__(self) -> int:
+        return len(self._core)
+
+    def set_points(self, points) -> None:
+        """Set the points, shape ``(M, 3)`` (wrapped periodically).
+
+        Raises ``ValueError`` naming the first point with a NaN or infinite coordinate.
+        """
+        self._core.set_points(np.ascontiguousarray(points, dtype=np.float64))
+
+    def spread(self, values, weights=None) -> np.ndarray:
+        """``S[w Φ]``: values of shape ``(M,)`` give ``(n, n, n)``; ``(M, c)`` give ``(c, n, n, n)``.
+
+        ``weights`` (shape ``(M,)``, optional) multiply the values point by point (quadrature
+        weights). The field is a density: its sum times ``h³`` is ``Σ_m w_m Φ_m``.
+        """
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        if weights is not None:
+            weights = np.ascontiguousarray(weights, dtype=np.float64)
+        return self._core.spread(values, weights)
+
+    def interpolate(self, field) -> np.ndarray:
+        """``S*[u]``: a field ``(n, n, n)`` gives ``(M,)``; ``(c, n, n, n)`` gives ``(M, c)``."""
+        return self._core.interpolate(np.ascontiguousarray(field, dtype=np.float64))
+
+    def __repr__(self) -> str:
+        return repr(self._core)
+
+
+def point_force_velocity(grid, source, direction, targets, kernel: str = DEFAULT_KERNEL) -> np.ndarray:
+    """Velocities ``S* L⁻¹ S F`` at ``targets`` (shape ``(K, 3)``) from a unit point force.
+
+    ``source`` (shape ``(3,)``) carries the force ``F = direction / |direction|``; ``L⁻¹`` is the
+    grid's periodic Stokes solve (viscosity 1, mean force dropped). Returns shape ``(K, 3)``.
+    """
+    f = np.asarray(direction, dtype=np.float64)
+    f = (f / np.linalg.norm(f)).reshape(1, 3)
+    force = Spreader(grid, "faces", kernel, np.reshape(source, (1, 3))).spread(f)
+    u, _ = grid.solve_stokes(force)
+    return Spreader(grid, "faces", kernel, targets).interpolate(u)
+
+
+#: Sub-cell positions (in cells, from a cell corner) and force directions averaged by
+#: :func:`hydrodynamic_radius`.
+RADIUS_SAMPLES = (
+    ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)),
+    ((0.5, 0.5, 0.5), (0.0, 1.0, 0.0)),
+    ((0.25, 0.1, 0.4), (0.0, 0.0, 1.0)),
+    ((0.37, 0.73, 0.11), (1.0, 1.0, 1.0)),
+)
+
+
+def hasimoto_radius(mobility: float, length: float) -> float:
+    """Solve ``mobility = (1 - 2.837297 a/ℓ + 4.18879 (a/ℓ)³)/(6π a)`` for the smallest a > 0."""
+    c1, c3 = HASIMOTO
+    # In x = a/ℓ:  -c3 x³ + (6π μ ℓ + c1) x - 1 = 0.
+    roots = np.roots([-c3, 0.0, 6 * np.pi * mobility * length + c1, -1.0])
+    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real > 0)].real
+    return float(real.min() * length)
+
+
+def hydrodynamic_radius(kernel: str = DEFAULT_KERNEL, grid=None) -> float:
+    """Hydrodynamic radius of one regularized point force, measured with the code's own solver.
+
+    For each of the four (sub-cell position, force direction) pairs of ``RADIUS_SAMPLES`` a unit
+    force is spread onto the faces, ``grid.solve_stokes`` is applied and the velocity is
+    interpolated back; the self-mobility ``F·U`` is averaged over the four and the periodic
+    (Hasimoto) correction is inverted for ``a`` (:func:`hasimoto_radius`).
+
+    Parameters
+    ----------
+    kernel : str
+        Kernel name.
+    grid : activefiber.grid.PeriodicGrid, optional
+        Default ``PeriodicGrid(32, 32.0)`` (h = 1).
+
+    Returns
+    -------
+    float
+        The radius in the grid's length units (divide by ``grid.h`` for cells).
+    """
+    from .grid import PeriodicGrid
+
+    grid = PeriodicGrid(32, 32.0) if grid is None else grid
+    mobilities = []
+    for offset, direction in RADIUS_SAMPLES:
+        x = (np.asarray(offset) + 0.5 * grid.n) * grid.h - 0.5 * grid.length
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        u = point_force_velocity(grid, x, d, x.reshape(1, 3), kernel)
+        mobilities.append(float(u[0] @ d))
+    return hasimoto_radius(float(np.mean(mobilities)), grid.length)
