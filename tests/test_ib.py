@@ -64,10 +64,12 @@ def derivative_jumps(kernel, order):
 
 
 def test_bkp6_has_three_continuous_derivatives():
-    jumps = derivative_jumps(ib.kernel("bkp6"), 3)
-    # One-sided differences resolve these to ~1e-3; a genuine jump in φ''' is O(1).
-    assert np.all(jumps < [1e-9, 1e-6, 1e-4, 2e-2]), jumps
-    # The same probe sees the 4-point kernel's jump in φ'' (it is only C¹).
+    jumps = derivative_jumps(ib.kernel("bkp6"), 4)
+    # Richardson one-sided differences resolve a continuous third derivative to ~1e-4.
+    assert np.all(jumps[:4] < [1e-12, 1e-7, 1e-4, 2e-3]), jumps
+    # The probe does see jumps: the 4th derivative of the 6-point kernel (O(1)) and the 2nd
+    # derivative of the 4-point kernel, which is only C1.
+    assert jumps[4] > 1.0
     assert derivative_jumps(ib.kernel("peskin4"), 2)[2] > 0.5
 
 
