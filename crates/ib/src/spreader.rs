@@ -45,10 +45,11 @@ impl Placement {
     }
 }
 
-/// A raw pointer to the field being spread into, shared by the tasks of one colour.
+/// A raw pointer to an output buffer shared by tasks that write disjoint parts of it.
 #[derive(Clone, Copy)]
 struct FieldPtr(*mut f64);
-// SAFETY: tasks of one colour write disjoint nodes (see `Spreader::spread`).
+// SAFETY: tasks of one colour write disjoint nodes (see `Spreader::spread`); interpolation
+// tasks write disjoint rows (see `Spreader::interpolate`).
 unsafe impl Send for FieldPtr {}
 unsafe impl Sync for FieldPtr {}
 impl FieldPtr {
@@ -68,16 +69,17 @@ pub struct Spreader {
     placement: Placement,
     offsets: Vec<[f64; 3]>,
     npoints: usize,
-    /// Per point, per weight set, per axis: `P` weights (`npoints * sets * 3 * P`).
+    /// Per sorted position, per weight set, per axis: `P` weights (`npoints * sets * 3 * P`).
     weights: Vec<f64>,
-    /// Per point, per weight set, per axis: wrapped index of the first node touched.
+    /// Per sorted position, per weight set, per axis: wrapped index of the first node touched.
     first: Vec<u32>,
     /// Tile of each x (resp. y) cell index, and the number of tiles along x and y.
     tile_of: Vec<u32>,
     tiles: usize,
     /// Tiles of each colour (parity of the x and y tile indices).
     colour_tiles: [Vec<usize>; 4],
-    /// Point indices grouped by tile (CSR): `members[start[t]..start[t + 1]]`.
+    /// Point indices in sorted order, grouped by tile and z cell (CSR over `tiles² n`
+    /// buckets): tile `t` is `members[start[t n]..start[(t + 1) n]]`.
     start: Vec<usize>,
     members: Vec<u32>,
     tile_key: Vec<u32>,
@@ -115,7 +117,7 @@ impl Spreader {
             tile_of,
             tiles,
             colour_tiles,
-            start: vec![0; tiles * tiles + 1],
+            start: vec![0; tiles * tiles * n + 1],
             members: Vec::new(),
             tile_key: Vec::new(),
             fill: Vec::new(),
@@ -167,22 +169,42 @@ impl Spreader {
         let p = self.kernel.width();
         let sets = self.offsets.len();
         self.npoints = m;
+        let (n, inv_h, half) = (self.grid.n(), 1.0 / self.grid.h(), 0.5 * self.grid.length());
+        // 1. Bucket of every point: its tile (from its centre cell along x and y), then its
+        //    centre cell along z, so that a tile's points sweep the field in memory order.
+        let (tile_of, tiles) = (&self.tile_of, self.tiles);
+        self.tile_key.resize(m, 0);
+        self.tile_key.par_iter_mut().zip(points.par_chunks(3)).for_each(|(key, x)| {
+            let cell = |a: usize| (((x[a] + half) * inv_h).floor() as i64).rem_euclid(n as i64) as usize;
+            *key = (tile_of[cell(0)] * tiles as u32 + tile_of[cell(1)]) * n as u32 + cell(2) as u32;
+        });
+        // 2. Stable counting sort by bucket: `members[pos]` is the point at sorted position `pos`;
+        //    tile `t` holds positions `start[t n]..start[(t + 1) n]`.
+        self.start.iter_mut().for_each(|v| *v = 0);
+        for &k in &self.tile_key {
+            self.start[k as usize + 1] += 1;
+        }
+        for t in 0..tiles * tiles * n {
+            self.start[t + 1] += self.start[t];
+        }
+        self.members.resize(m, 0);
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start);
+        for (i, &k) in self.tile_key.iter().enumerate() {
+            self.members[self.fill[k as usize]] = i as u32;
+            self.fill[k as usize] += 1;
+        }
+        // 3. Weights in sorted order, so that a tile's points read contiguous weights.
         self.weights.resize(m * sets * 3 * p, 0.0);
         self.first.resize(m * sets * 3, 0);
-        self.tile_key.resize(m, 0);
-        let (n, inv_h, half) = (self.grid.n(), 1.0 / self.grid.h(), 0.5 * self.grid.length());
-        let s = p / 2;
-        let kernel = self.kernel;
-        let offsets = &self.offsets;
-        let tile_of = &self.tile_of;
-        let tiles = self.tiles;
+        let (kernel, offsets, members, s) = (self.kernel, &self.offsets, &self.members, p / 2);
         self.weights
             .par_chunks_mut(sets * 3 * p)
             .zip(self.first.par_chunks_mut(sets * 3))
-            .zip(self.tile_key.par_iter_mut())
-            .zip(points.par_chunks(3))
-            .for_each(|(((w, first), key), x)| {
-                let mut cell = [0usize; 2];
+            .zip(members.par_iter())
+            .with_min_len(256)
+            .for_each(|((w, first), &i)| {
+                let x = &points[3 * i as usize..3 * i as usize + 3];
                 for (set, off) in offsets.iter().enumerate() {
                     for a in 0..3 {
                         let u = (x[a] + half) * inv_h - off[a];
@@ -194,32 +216,10 @@ impl Spreader {
                         }
                         let slot = set * 3 + a;
                         kernel.weights(t, &mut w[slot * p..(slot + 1) * p]);
-                        let lo = (base as i64 - (s as i64 - 1)).rem_euclid(n as i64);
-                        first[slot] = lo as u32;
-                        if a < 2 && set == 0 {
-                            // Centre cell of the point along x and y (offset 0.5), for tiling.
-                            let c = ((x[a] + half) * inv_h).floor() as i64;
-                            cell[a] = c.rem_euclid(n as i64) as usize;
-                        }
+                        first[slot] = (base as i64 - (s as i64 - 1)).rem_euclid(n as i64) as u32;
                     }
                 }
-                *key = tile_of[cell[0]] * tiles as u32 + tile_of[cell[1]];
             });
-        // Stable counting sort of the points by tile.
-        self.start.iter_mut().for_each(|v| *v = 0);
-        for &k in &self.tile_key {
-            self.start[k as usize + 1] += 1;
-        }
-        for t in 0..tiles * tiles {
-            self.start[t + 1] += self.start[t];
-        }
-        self.members.resize(m, 0);
-        self.fill.clear();
-        self.fill.extend_from_slice(&self.start);
-        for (i, &k) in self.tile_key.iter().enumerate() {
-            self.members[self.fill[k as usize]] = i as u32;
-            self.fill[k as usize] += 1;
-        }
         Ok(())
     }
 
@@ -227,6 +227,14 @@ impl Spreader {
     /// `weights` into `out` (`c × n³`, overwritten). Each node of `out` is
     /// `Σ_m w_m Φ_m δ_h(x - X_m)` with `δ_h = h⁻³ φφφ`.
     pub fn spread(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
+        self.check_len("field", out.len(), c * self.grid.size(), format!("{c} x n³ with n = {}", self.grid.n()))?;
+        out.par_iter_mut().with_min_len(4096).for_each(|v| *v = 0.0);
+        self.spread_add(values, c, weights, out)
+    }
+
+    /// `out += S[w Φ]`, as [`Spreader::spread`] but accumulating (e.g. fiber forces and sphere
+    /// multipliers into one force field).
+    pub fn spread_add(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
         self.check_components(c)?;
         self.check_len("values", values.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
         if let Some(w) = weights {
@@ -234,20 +242,20 @@ impl Spreader {
         }
         let size = self.grid.size();
         self.check_len("field", out.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
-        out.par_iter_mut().for_each(|v| *v = 0.0);
         let ptr = FieldPtr(out.as_mut_ptr());
         let scale = self.grid.h().powi(-3);
         for ids in &self.colour_tiles {
             ids.par_iter().for_each(|&t| {
-                for &i in &self.members[self.start[t]..self.start[t + 1]] {
-                    let i = i as usize;
+                let n = self.grid.n();
+                for pos in self.start[t * n]..self.start[(t + 1) * n] {
+                    let i = self.members[pos] as usize;
                     let wm = scale * weights.map_or(1.0, |w| w[i]);
                     // SAFETY: `ptr` points to `c * size` doubles; every index below is
                     // `comp * size + idx` with `idx < size`. Tiles of one colour are separated
                     // by a full tile (>= width cells) along x or y, and a point touches only
                     // nodes within width/2 cells of its own tile, so concurrent tasks write
                     // disjoint nodes.
-                    unsafe { self.spread_point(ptr.get(), i, &values[i * c..(i + 1) * c], wm) };
+                    unsafe { self.spread_point(ptr.get(), pos, &values[i * c..(i + 1) * c], wm) };
                 }
             });
         }
@@ -262,7 +270,14 @@ impl Spreader {
         let size = self.grid.size();
         self.check_len("field", field.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
         self.check_len("out", out.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
-        out.par_chunks_mut(c).enumerate().with_min_len(64).for_each(|(i, o)| self.interpolate_point(field, i, o));
+        // In sorted (tile) order for locality; each point's output row is written by one task.
+        let ptr = FieldPtr(out.as_mut_ptr());
+        self.members.par_iter().enumerate().with_min_len(256).for_each(|(pos, &i)| {
+            // SAFETY: `members` is a permutation of 0..len(), so rows `i` are disjoint, and
+            // `out` holds `len() * c` doubles.
+            let o = unsafe { std::slice::from_raw_parts_mut(ptr.get().add(i as usize * c), c) };
+            self.interpolate_point(field, pos, o);
+        });
         Ok(())
     }
 
@@ -274,7 +289,7 @@ impl Spreader {
         }
     }
 
-    /// Weights and first node of point `i` along every axis for component `comp`.
+    /// Weights and first node of the point at sorted position `i`, every axis, component `comp`.
     #[inline]
     fn stencil(&self, i: usize, comp: usize) -> ([&[f64]; 3], [usize; 3]) {
         let p = self.kernel.width();
@@ -353,8 +368,10 @@ fn wrapped<const P: usize>(first: usize, n: usize) -> [usize; P] {
 /// the nodes touched here.
 #[inline(always)]
 unsafe fn splat<const P: usize>(n: usize, field: *mut f64, size: usize, w: [&[f64]; 3], f: [usize; 3], v: &[f64], scale: f64) {
-    let (ix, iy, iz) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n), wrapped::<P>(f[2], n));
+    let (ix, iy) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n));
     let wz: [f64; P] = std::array::from_fn(|k| w[2][k]);
+    let contiguous = f[2] + P <= n;
+    let iz = wrapped::<P>(f[2], n);
     for a in 0..P {
         let wa = scale * w[0][a];
         for b in 0..P {
@@ -362,11 +379,19 @@ unsafe fn splat<const P: usize>(n: usize, field: *mut f64, size: usize, w: [&[f6
             let row = (ix[a] * n + iy[b]) * n;
             for (comp, &vc) in v.iter().enumerate() {
                 let q = wab * vc;
-                // SAFETY: `row + iz[k] < size` and `comp < v.len()`; exclusivity from caller.
+                // SAFETY: `row + iz[k] < size` (and `row + f[2] + P <= row + n <= size` on the
+                // contiguous path) and `comp < v.len()`; exclusivity from the caller.
                 unsafe {
                     let base = field.add(comp * size + row);
-                    for k in 0..P {
-                        *base.add(iz[k]) += q * wz[k];
+                    if contiguous {
+                        let dst = &mut *(base.add(f[2]) as *mut [f64; P]);
+                        for k in 0..P {
+                            dst[k] += q * wz[k];
+                        }
+                    } else {
+                        for k in 0..P {
+                            *base.add(iz[k]) += q * wz[k];
+                        }
                     }
                 }
             }
@@ -375,26 +400,40 @@ unsafe fn splat<const P: usize>(n: usize, field: *mut f64, size: usize, w: [&[f6
 }
 
 /// `out[comp] = Σ φφφ field[comp]` over the `P³` nodes of one point.
+///
+/// Sums `Σ_{ab} wx_a wy_b u[a][b][k]` into `P` independent accumulators per component and
+/// contracts with `wz` at the end, so the loop is not one long dependency chain.
 #[inline(always)]
 fn gather_p<const P: usize>(n: usize, field: &[f64], size: usize, w: [&[f64]; 3], f: [usize; 3], out: &mut [f64]) {
     let (ix, iy, iz) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n), wrapped::<P>(f[2], n));
-    let wz: [f64; P] = std::array::from_fn(|k| w[2][k]);
-    for (comp, o) in out.iter_mut().enumerate() {
-        let fc = &field[comp * size..(comp + 1) * size];
-        let mut acc = 0.0;
+    let contiguous = f[2] + P <= n;
+    let mut acc = [[0.0f64; P]; 6];
+    for chunk in 0..out.len().div_ceil(6) {
+        let comps = (6 * chunk)..(6 * chunk + 6).min(out.len());
+        acc.iter_mut().for_each(|a| *a = [0.0; P]);
         for a in 0..P {
-            let mut acc_a = 0.0;
             for b in 0..P {
-                let row = &fc[(ix[a] * n + iy[b]) * n..][..n];
-                let mut acc_b = 0.0;
-                for k in 0..P {
-                    acc_b += row[iz[k]] * wz[k];
+                let wab = w[0][a] * w[1][b];
+                let row = (ix[a] * n + iy[b]) * n;
+                for (slot, comp) in comps.clone().enumerate() {
+                    let r = &field[comp * size + row..][..n];
+                    let acc = &mut acc[slot];
+                    if contiguous {
+                        let src: &[f64; P] = r[f[2]..f[2] + P].try_into().expect("P nodes");
+                        for k in 0..P {
+                            acc[k] += wab * src[k];
+                        }
+                    } else {
+                        for k in 0..P {
+                            acc[k] += wab * r[iz[k]];
+                        }
+                    }
                 }
-                acc_a += acc_b * w[1][b];
             }
-            acc += acc_a * w[0][a];
         }
-        *o = acc;
+        for (slot, comp) in comps.enumerate() {
+            out[comp] = (0..P).map(|k| acc[slot][k] * w[2][k]).sum();
+        }
     }
 }
 

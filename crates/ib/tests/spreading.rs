@@ -97,3 +97,19 @@ fn non_finite_points_and_bad_lengths_are_rejected() {
     let mut field = vec![0.0; 2 * grid.size()];
     assert_eq!(sp.spread(&[0.0; 4], 2, None, &mut field), Err(IbError::StaggeredComponents(2)));
 }
+
+#[test]
+fn spread_add_accumulates_two_point_sets() {
+    let grid = Grid::new(16, 1.0).unwrap();
+    let k = kernel("bkp6").unwrap();
+    let (pa, pb) = (lcg(30, 15), lcg(31, 9));
+    let (va, vb) = (lcg(32, 15), lcg(33, 9));
+    let both: Vec<f64> = pa.iter().chain(&pb).copied().collect();
+    let vboth: Vec<f64> = va.iter().chain(&vb).copied().collect();
+    let joint = spread(grid, k, Placement::Faces, &both, &vboth, 3, None).unwrap();
+    let mut field = spread(grid, k, Placement::Faces, &pa, &va, 3, None).unwrap();
+    let mut sp = Spreader::new(grid, k, Placement::Faces);
+    sp.set_points(&pb).unwrap();
+    sp.spread_add(&vb, 3, None, &mut field).unwrap();
+    assert!(field.iter().zip(&joint).all(|(a, b)| (a - b).abs() < 1e-12));
+}

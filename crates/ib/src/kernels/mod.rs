@@ -33,7 +33,7 @@ pub trait Kernel: Send + Sync + 'static {
     /// φ(r) for any real `r` (zero outside the support), through [`Kernel::weights`].
     fn phi(&self, r: f64) -> f64 {
         let s = (self.width() / 2) as f64;
-        if !(r.abs() < s) {
+        if r.is_nan() || r.abs() >= s {
             return 0.0;
         }
         let fl = r.floor();
