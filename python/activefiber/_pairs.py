@@ -16,63 +16,72 @@ CHUNK_PAIRS = 1 << 20
 
 
 class Binner:
-    """Maps distances to bin indices for increasing ``edges``; out-of-range distances go to the
-    overflow index ``nbins``. Bins are ``[e_k, e_{k+1})``, the last one closed, as ``np.histogram``.
-    """
+    """Maps distances to bin slots for increasing ``edges``: slot ``k + 1`` is bin
+    ``[e_k, e_{k+1})`` (the last bin closed, as ``np.histogram``), slot 0 and slot ``nbins + 1``
+    collect distances below and above the edges."""
 
     def __init__(self, edges: np.ndarray):
         self.edges = edges
         self.nbins = len(edges) - 1
         widths = np.diff(edges)
         self.uniform = bool(np.allclose(widths, widths[0], rtol=1e-12, atol=0.0))
-        self._lo, self._hi = edges[0], edges[-1]
-        self._inv_width = 1.0 / widths[0]
+        self._hi = edges[-1]
+        self._scale = 1.0 / widths[0]
+        self._shift = 1.0 - edges[0] / widths[0]
 
-    def index(self, r: np.ndarray) -> np.ndarray:
+    def slots(self, r: np.ndarray) -> np.ndarray:
         if self.uniform:
-            f = np.floor((r - self._lo) * self._inv_width)
-            np.clip(f, -1, self.nbins, out=f)
-            k = f.astype(np.intp)
+            t = np.multiply(r, self._scale)
+            t += self._shift
+            np.clip(t, 0.0, self.nbins + 1, out=t)
+            k = t.astype(np.intp)  # truncation is floor on t >= 0
         else:
-            k = np.searchsorted(self.edges, r, side="right") - 1
-        k[r == self._hi] = self.nbins - 1
-        k[(k < 0) | (k >= self.nbins) | (r > self._hi)] = self.nbins
+            k = np.searchsorted(self.edges, r, side="right")
+        k[r == self._hi] = self.nbins
         return k
 
     def bincount(self, k: np.ndarray, weights=None) -> np.ndarray:
         return np.bincount(k.ravel(), None if weights is None else weights.ravel(),
-                           minlength=self.nbins + 1)[: self.nbins]
+                           minlength=self.nbins + 2)[1: self.nbins + 1]
+
+
+def _outer_dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b.T`` for 3-vectors, as three outer products (faster than BLAS at inner size 3)."""
+    out = np.multiply.outer(a[:, 0], b[:, 0])
+    out += np.multiply.outer(a[:, 1], b[:, 1])
+    out += np.multiply.outer(a[:, 2], b[:, 2])
+    return out
 
 
 def exact_sums(x: np.ndarray, d: np.ndarray, binner: Binner, chunk: int = CHUNK_PAIRS):
     """Pair counts and sums of ``d_i·d_j`` per bin over all pairs ``i < j``.
 
-    Row block ``[i0, i1)`` is paired with columns ``j > i0``; the block's own lower triangle is
-    sent to the overflow bin. Peak memory is a few arrays of about ``chunk`` entries.
+    Row block ``[i0, i1)`` is paired with the columns ``j >= i1`` (all pairs valid) and with
+    itself above the diagonal. Peak memory is a few arrays of about ``chunk`` entries.
     """
     m = len(x)
     counts = np.zeros(binner.nbins)
     sums = np.zeros(binner.nbins)
     rows = max(1, chunk // max(m, 1))
-    for i0 in range(0, m - 1, rows):
-        i1 = min(m - 1, i0 + rows)
-        r = cdist(x[i0:i1], x[i0 + 1:])
-        dots = d[i0:i1] @ d[i0 + 1:].T
-        k = binner.index(r)
-        # column c is point j = i0 + 1 + c; row a is point i = i0 + a; keep j > i, i.e. c >= a.
-        lower = np.arange(r.shape[1])[None, :] < np.arange(i1 - i0)[:, None]
-        k[lower] = binner.nbins
-        counts += binner.bincount(k)
-        sums += binner.bincount(k, dots)
+    for i0 in range(0, m, rows):
+        i1 = min(m, i0 + rows)
+        iu = np.triu_indices(i1 - i0, 1)
+        blocks = [(cdist(x[i0:i1], x[i1:]), _outer_dots(d[i0:i1], d[i1:])),
+                  (cdist(x[i0:i1], x[i0:i1])[iu], _outer_dots(d[i0:i1], d[i0:i1])[iu])]
+        for r, dots in blocks:
+            k = binner.slots(r)
+            counts += binner.bincount(k)
+            sums += binner.bincount(k, dots)
     return counts, sums
 
 
 def sampled_moments(x: np.ndarray, d: np.ndarray, binner: Binner, n_pairs: int,
                     rng: np.random.Generator, chunk: int = CHUNK_PAIRS):
     """Count, mean and sum of squared deviations of ``d_i·d_j`` per bin over ``n_pairs`` pairs
-    ``i != j`` drawn uniformly with replacement (the bins' chunks merged with Chan's update)."""
+    ``i != j`` drawn uniformly with replacement (chunks merged with Chan's update)."""
     m = len(x)
     nb = binner.nbins
+    xc, dc = np.ascontiguousarray(x.T), np.ascontiguousarray(d.T)
     count, mean, m2 = np.zeros(nb), np.zeros(nb), np.zeros(nb)
     done = 0
     while done < n_pairs:
@@ -81,13 +90,18 @@ def sampled_moments(x: np.ndarray, d: np.ndarray, binner: Binner, n_pairs: int,
         i = rng.integers(0, m, size)
         j = rng.integers(0, m - 1, size)
         j += j >= i
-        r = np.sqrt(np.einsum("ij,ij->i", x[i] - x[j], x[i] - x[j]))
-        v = np.einsum("ij,ij->i", d[i], d[j])
-        k = binner.index(r)
+        r2 = np.zeros(size)
+        v = np.zeros(size)
+        for a in range(3):
+            diff = xc[a][i] - xc[a][j]
+            r2 += diff * diff
+            v += dc[a][i] * dc[a][j]
+        k = binner.slots(np.sqrt(r2, out=r2))
         c_n = binner.bincount(k)
         with np.errstate(invalid="ignore", divide="ignore"):
             c_mean = np.where(c_n > 0, binner.bincount(k, v) / c_n, 0.0)
-        c_m2 = binner.bincount(k, (v - np.append(c_mean, 0.0)[k]) ** 2)
+        v -= np.concatenate([[0.0], c_mean, [0.0]])[k]
+        c_m2 = binner.bincount(k, v * v)
         total = count + c_n
         with np.errstate(invalid="ignore", divide="ignore"):
             delta = c_mean - mean
