@@ -312,6 +312,9 @@ def test_time_series_helpers_on_rigid_motions():
     expected = 1 - r2 / counts / (2 * a**2)
     # every frame is the same set of distances (a rotated circle): mean over origins is exact
     assert np.abs(c[:2] - expected).max() < 1e-12 and np.isnan(c[2]).all()
+    r_int, c_int = an.displacement_correlation_lags(rotating, [2], bins=12, origins=[0, 50])
+    r_one, c_one = an.displacement_correlation(rotating[0], rotating[2], 12)
+    assert np.array_equal(r_int, r_one) and np.array_equal(c_int[0], c_one, equal_nan=True)
 
     straight = [np.outer(np.linspace(0, 1, 30), [0, 0, 1]) + k for k in range(3)]
     assert np.abs(an.fiber_nematic_series(straight)["s_f_mean"] - 1).max() < 1e-12

@@ -438,7 +438,8 @@ def displacement_correlation_lags(frames: Sequence, lags: Iterable[int], bins=50
         As in ``displacement_correlation``; an integer is turned into edges once, from the
         largest bound over the origin frames, so every lag shares the bins.
     origins : iterable of int
-        Frames used as ``t``; pairs ``(origin, origin + lag)`` past the last frame are skipped.
+        Frames used as ``t`` (those outside the frames are ignored); pairs
+        ``(origin, origin + lag)`` past the last frame are skipped.
     **kwargs
         Passed to ``displacement_correlation`` (``method``, ``n_pairs``, ``seed``).
 
@@ -448,7 +449,10 @@ def displacement_correlation_lags(frames: Sequence, lags: Iterable[int], bins=50
     C : ndarray, shape (len(lags), nbins)
         The mean of ``C`` over the usable origins (NaN where none is usable).
     """
-    lags, origins = [int(a) for a in lags], [int(a) for a in origins]
+    lags = [int(a) for a in lags]
+    origins = [int(o) for o in origins if 0 <= int(o) < len(frames)]
+    if not origins:
+        raise ValueError(f"origins select no frame of the {len(frames)} given")
     if np.ndim(bins) == 0:
         bins = max((_bin_edges(bins, _points(frames[o], f"frames[{o}]")) for o in origins),
                    key=lambda e: e[-1])
@@ -456,7 +460,7 @@ def displacement_correlation_lags(frames: Sequence, lags: Iterable[int], bins=50
     out = np.full((len(lags), len(edges) - 1), np.nan)
     for n, lag in enumerate(lags):
         curves = [displacement_correlation(frames[o], frames[o + lag], edges, **kwargs)[1]
-                  for o in origins if 0 <= o and o + lag < len(frames)]
+                  for o in origins if o + lag < len(frames)]
         if curves:
             with np.errstate(invalid="ignore"):
                 out[n] = np.nanmean(np.array(curves), axis=0) if len(curves) > 1 else curves[0]
