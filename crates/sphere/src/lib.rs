@@ -10,11 +10,15 @@
 //! different concern with a heavy dependency (faer) that the kernels do not need.
 
 mod cache;
+mod constrained;
 mod error;
 mod markers;
+mod mobility;
 mod spd;
 
 pub use cache::{default_dir, CacheKey, FactorCache, Lookup};
+pub use constrained::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
 pub use error::SphereError;
+pub use mobility::{form as form_mobility, Operator};
 pub use markers::Markers;
 pub use spd::SpdFactor;
