@@ -1,0 +1,46 @@
+//! Explicit-Euler time-step limit of a fiber advected by the IB velocity (DESIGN.md 2.5).
+//!
+//! The fiber moves with `∂X/∂t = S*[u]`, `u` the Stokes response to `S[F]`, so its stiffest modes
+//! relax at rates set by the regularized mobility, of order `K/h²` (stretching) and `E/h⁴`
+//! (bending). The constants are the reported linear-stability limits of forward Euler with the
+//! 6-point kernel (`bkp6`), nearly independent of `Δs` between `h/2` and `h`:
+//! `Δt < 140 h²/K` and `Δt < 70 h⁴/E`.
+
+/// Forward-Euler limits in simulation time units; a modulus of zero gives `f64::INFINITY`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EulerLimit {
+    pub stretching: f64,
+    pub bending: f64,
+}
+
+impl EulerLimit {
+    /// The binding limit, `min(stretching, bending)`.
+    pub fn dt(&self) -> f64 {
+        self.stretching.min(self.bending)
+    }
+}
+
+/// Stretching constant of the 6-point kernel limit `Δt < C_K h²/K`.
+pub const BKP6_STRETCH: f64 = 140.0;
+/// Bending constant of the 6-point kernel limit `Δt < C_E h⁴/E`.
+pub const BKP6_BEND: f64 = 70.0;
+
+/// The 6-point-kernel forward-Euler limits for grid spacing `h` and moduli `K`, `E`.
+pub fn euler_time_step_limit(h: f64, k: f64, e: f64) -> EulerLimit {
+    let lim = |c: f64, modulus: f64| if modulus > 0.0 { c / modulus } else { f64::INFINITY };
+    EulerLimit { stretching: lim(BKP6_STRETCH * h * h, k), bending: lim(BKP6_BEND * h.powi(4), e) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_scene_is_limited_by_stretching() {
+        let h = 2.4 / 64.0;
+        let lim = euler_time_step_limit(h, 10.0, 1e-4);
+        assert!((lim.stretching - 140.0 * h * h / 10.0).abs() < 1e-15);
+        assert!((lim.dt() - 0.0196875).abs() < 1e-12);
+        assert!(lim.bending > 50.0 * lim.stretching);
+    }
+}
