@@ -62,7 +62,7 @@ pub const CHUNK: usize = 4096;
 
 /// Number of points `M + 1` of a flat point slice, checked.
 pub(crate) fn n_points(x: &[f64]) -> Result<usize, FiberError> {
-    if x.len() % 3 != 0 {
+    if !x.len().is_multiple_of(3) {
         return Err(FiberError::PointsLayout { len: x.len() });
     }
     let n = x.len() / 3;

@@ -72,7 +72,7 @@ impl RelaxOptions {
         if !(self.dt > 0.0 && self.dt.is_finite()) {
             return bad("dt", self.dt, "a finite step > 0");
         }
-        if !(self.force_tol >= 0.0) {
+        if self.force_tol.is_nan() || self.force_tol < 0.0 {
             return bad("force_tol", self.force_tol, "a tolerance >= 0");
         }
         Ok(())
@@ -118,6 +118,8 @@ struct CellList {
 
 /// At most this many cells per side (memory bound; larger cells stay correct).
 const MAX_CELLS_PER_SIDE: usize = 128;
+/// At most this many cells per point (bounds the cost of clearing and scanning empty cells).
+const CELLS_PER_POINT: f64 = 32.0;
 
 impl CellList {
     fn build(&mut self, x: &[f64], cutoff: f64) {
@@ -129,9 +131,12 @@ impl CellList {
                 hi[i] = hi[i].max(p[i]);
             }
         }
+        // Cells no smaller than the cut-off, nor so small that there are more cells than points.
+        let spans: Vec<f64> = (0..3).map(|i| (hi[i] - lo[i]).max(cutoff)).collect();
+        let side = cutoff.max((spans[0] * spans[1] * spans[2] / (CELLS_PER_POINT * n as f64)).cbrt());
         for i in 0..3 {
-            let span = (hi[i] - lo[i]).max(cutoff);
-            self.nc[i] = ((span / cutoff).floor() as usize).clamp(1, MAX_CELLS_PER_SIDE);
+            let span = spans[i];
+            self.nc[i] = ((span / side).floor() as usize).clamp(1, MAX_CELLS_PER_SIDE);
             self.cs[i] = span / self.nc[i] as f64;
         }
         self.lo = lo;

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 mod arrays;
 mod call;
 mod errors;
+mod fiber;
 mod grid;
 mod threads;
 
@@ -18,5 +19,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     threads::register(m)?;
     grid::register(m)?;
+    fiber::register(m)?;
     Ok(())
 }

@@ -1,0 +1,209 @@
+//! Fiber mechanics: energy, forces, tangents, ghost points, random walks, relaxation and the
+//! explicit-Euler time-step limit (`activefiber_fiber`). Points are `(M + 1, 3)`; `Q_mid` is
+//! `(M, 6)` symmetric components `xx, xy, xz, yy, yz, zz` (the Python layer converts `(M, 3, 3)`).
+
+use crate::arrays::{check_shape, f64_array};
+use crate::call::detached;
+use crate::errors::{Kind, ToPyErr};
+use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
+use ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+impl ToPyErr for FiberError {
+    fn kind(&self) -> Kind {
+        if self.is_numerical() {
+            Kind::Numerical
+        } else {
+            Kind::InvalidInput
+        }
+    }
+    fn message(&self) -> String {
+        self.to_string()
+    }
+}
+
+/// Borrow `X` of shape `(M + 1, 3)`.
+fn points<'py>(x: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    let arr = f64_array(x, "X")?;
+    check_shape("X", arr.shape(), &[None, Some(3)], "(M + 1, 3)")?;
+    Ok(arr)
+}
+
+/// Borrow the optional `Q_mid` of shape `(M, 6)`.
+fn q_mid<'py>(q: Option<&Bound<'py, PyAny>>, segments: usize) -> PyResult<Option<PyReadonlyArrayDyn<'py, f64>>> {
+    q.map(|q| {
+        let arr = f64_array(q, "Q_mid")?;
+        check_shape("Q_mid", arr.shape(), &[Some(segments), Some(6)], &format!("(M, 6) = ({segments}, 6)"))?;
+        Ok(arr)
+    })
+    .transpose()
+}
+
+fn to_points(flat: Vec<f64>) -> Array2<f64> {
+    let n = flat.len() / 3;
+    Array2::from_shape_vec((n, 3), flat).expect("flat points have 3 components each")
+}
+
+fn params(e: f64, k: f64, beta: f64, ds: f64) -> FiberParams {
+    FiberParams { e, k, beta, ds }
+}
+
+/// `(bending, stretching, alignment)` parts of the discrete energy.
+#[pyfunction]
+#[pyo3(signature = (x, q_mid, e, k, beta, ds))]
+fn fiber_energy(py: Python<'_>, x: &Bound<'_, PyAny>, q_mid: Option<&Bound<'_, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<(f64, f64, f64)> {
+    let xa = points(x)?;
+    let qa = q_mid_checked(q_mid, &xa)?;
+    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+    let en = detached(py, || FiberMechanics::new().energy(xs, qs, &params(e, k, beta, ds)))?;
+    Ok((en.bending, en.stretching, en.alignment))
+}
+
+fn q_mid_checked<'py>(q: Option<&Bound<'py, PyAny>>, x: &PyReadonlyArrayDyn<'py, f64>) -> PyResult<Option<PyReadonlyArrayDyn<'py, f64>>> {
+    q_mid(q, x.shape()[0].saturating_sub(1))
+}
+
+/// Point forces `F_m = -∂ℰ_h/∂X_m`, shape `(M + 1, 3)`, and the energy parts.
+#[pyfunction]
+#[pyo3(signature = (x, q_mid, e, k, beta, ds))]
+fn fiber_forces<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, q_mid: Option<&Bound<'py, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<(Bound<'py, PyArray2<f64>>, (f64, f64, f64))> {
+    let xa = points(x)?;
+    let qa = q_mid_checked(q_mid, &xa)?;
+    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+    let (f, en) = detached(py, || {
+        let mut f = vec![0.0; xs.len()];
+        let en = FiberMechanics::new().forces(xs, qs, &params(e, k, beta, ds), &mut f)?;
+        Ok::<_, FiberError>((f, en))
+    })?;
+    Ok((to_points(f).into_pyarray(py), (en.bending, en.stretching, en.alignment)))
+}
+
+/// Unit tangents of the `M` segments, shape `(M, 3)`.
+#[pyfunction]
+fn fiber_tangents<'py>(py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let xa = points(x)?;
+    let xs = xa.as_slice()?;
+    let t = detached(py, || {
+        let mut t = vec![0.0; xs.len().saturating_sub(3)];
+        fiber::tangents(xs, &mut t).map(|_| t)
+    })?;
+    Ok(to_points(t).into_pyarray(py))
+}
+
+/// `(min, max, mean)` of the stretch `|X_s| - 1` over the segments.
+#[pyfunction]
+fn fiber_stretch(x: &Bound<'_, PyAny>, ds: f64) -> PyResult<(f64, f64, f64)> {
+    let xa = points(x)?;
+    let st = fiber::stretch_stats(xa.as_slice()?, ds).map_err(crate::errors::to_pyerr)?;
+    Ok((st.min, st.max, st.mean))
+}
+
+/// Ghost points `[X_{-2}, X_{-1}, X_{M+1}, X_{M+2}]`, shape `(4, 3)`.
+#[pyfunction]
+fn fiber_ghost_points<'py>(py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let xa = points(x)?;
+    let g = fiber::ghost_points(xa.as_slice()?).map_err(crate::errors::to_pyerr)?;
+    Ok(to_points(g.concat()).into_pyarray(py))
+}
+
+/// Discrete `X_ss` at the points with the ghost points, shape `(M + 1, 3)`.
+#[pyfunction]
+fn fiber_second_differences<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, ds: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let xa = points(x)?;
+    let xs = xa.as_slice()?;
+    let mut out = vec![0.0; xs.len()];
+    fiber::second_differences(xs, ds, &mut out).map_err(crate::errors::to_pyerr)?;
+    Ok(to_points(out).into_pyarray(py))
+}
+
+/// Reproducible random walk of `n_points` points with steps `ds` inside the sphere of `radius`.
+#[pyfunction]
+fn fiber_random_walk(py: Python<'_>, n_points: usize, ds: f64, radius: f64, seed: u64) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let x = detached(py, || fiber::random_walk(n_points, ds, radius, seed))?;
+    Ok(to_points(x).into_pyarray(py))
+}
+
+/// The default relaxation options for these parameters, as a dict.
+#[pyfunction]
+fn fiber_relax_defaults(py: Python<'_>, e: f64, k: f64, beta: f64, ds: f64, radius: f64) -> PyResult<Bound<'_, PyDict>> {
+    let p = params(e, k, beta, ds);
+    p.validate().map_err(crate::errors::to_pyerr)?;
+    let o = RelaxOptions::for_fiber(&p, radius);
+    let d = PyDict::new(py);
+    d.set_item("radius", o.radius)?;
+    d.set_item("ev_strength", o.ev_strength)?;
+    d.set_item("cutoff", o.cutoff)?;
+    d.set_item("dt", o.dt)?;
+    d.set_item("max_steps", o.max_steps)?;
+    d.set_item("force_tol", o.force_tol)?;
+    Ok(d)
+}
+
+/// Relax a conformation; returns the new points and a report dict.
+#[pyfunction]
+#[pyo3(signature = (x, q_mid, e, k, beta, ds, radius, ev_strength, cutoff, dt, max_steps, force_tol))]
+fn fiber_relax<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    q_mid: Option<&Bound<'py, PyAny>>,
+    e: f64,
+    k: f64,
+    beta: f64,
+    ds: f64,
+    radius: f64,
+    ev_strength: f64,
+    cutoff: f64,
+    dt: f64,
+    max_steps: usize,
+    force_tol: f64,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+    let xa = points(x)?;
+    let qa = q_mid_checked(q_mid, &xa)?;
+    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+    let o = RelaxOptions { radius, ev_strength, cutoff, dt, max_steps, force_tol };
+    let (out, rep) = detached(py, || {
+        let mut out = xs.to_vec();
+        let rep = Relaxer::new().relax(&mut out, qs, &params(e, k, beta, ds), &o)?;
+        Ok::<_, FiberError>((out, rep))
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("steps", rep.steps)?;
+    d.set_item("rejected", rep.rejected)?;
+    d.set_item("energies", rep.energies.into_pyarray(py))?;
+    d.set_item("max_force", rep.max_force)?;
+    d.set_item("converged", rep.converged)?;
+    d.set_item("min_distance", rep.min_distance)?;
+    Ok((to_points(out).into_pyarray(py), d))
+}
+
+/// Smallest distance between points `|i - j| >= 2` closer than `cutoff`, or `None`.
+#[pyfunction]
+fn fiber_min_nonneighbour_distance(py: Python<'_>, x: &Bound<'_, PyAny>, cutoff: f64) -> PyResult<Option<f64>> {
+    let xa = points(x)?;
+    let xs = xa.as_slice()?;
+    detached(py, || fiber::min_nonneighbour_distance(xs, cutoff))
+}
+
+/// `(stretching, bending)` forward-Euler time-step limits of the 6-point kernel.
+#[pyfunction]
+fn fiber_euler_dt_limit(h: f64, k: f64, e: f64) -> (f64, f64) {
+    let lim = fiber::euler_time_step_limit(h, k, e);
+    (lim.stretching, lim.bending)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(fiber_energy, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_forces, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_tangents, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_stretch, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_ghost_points, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_second_differences, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_random_walk, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_relax_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_relax, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_min_nonneighbour_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_euler_dt_limit, m)?)?;
+    Ok(())
+}
