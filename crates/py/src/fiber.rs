@@ -31,15 +31,33 @@ fn points<'py>(x: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> 
     Ok(arr)
 }
 
-/// Borrow the optional `Q_mid` of shape `(M, 6)`.
-fn q_mid<'py>(q: Option<&Bound<'py, PyAny>>, segments: usize) -> PyResult<Option<PyReadonlyArrayDyn<'py, f64>>> {
-    q.map(|q| {
-        let arr = f64_array(q, "Q_mid")?;
-        check_shape("Q_mid", arr.shape(), &[Some(segments), Some(6)], &format!("(M, 6) = ({segments}, 6)"))?;
-        Ok(arr)
-    })
-    .transpose()
+/// `X` and the optional `Q_mid` (shape `(M, 6)`), borrowed and checked.
+struct FiberArrays<'py> {
+    x: PyReadonlyArrayDyn<'py, f64>,
+    q: Option<PyReadonlyArrayDyn<'py, f64>>,
 }
+
+impl<'py> FiberArrays<'py> {
+    fn new(x: &Bound<'py, PyAny>, q: Option<&Bound<'py, PyAny>>) -> PyResult<Self> {
+        let x = points(x)?;
+        let segments = x.shape()[0].saturating_sub(1);
+        let q = q
+            .map(|q| {
+                let arr = f64_array(q, "Q_mid")?;
+                check_shape("Q_mid", arr.shape(), &[Some(segments), Some(6)], &format!("(M, 6) = ({segments}, 6)"))?;
+                Ok::<_, PyErr>(arr)
+            })
+            .transpose()?;
+        Ok(FiberArrays { x, q })
+    }
+
+    fn slices(&self) -> PyResult<(&[f64], Option<&[f64]>)> {
+        Ok((self.x.as_slice()?, self.q.as_ref().map(|q| q.as_slice()).transpose()?))
+    }
+}
+
+/// Energy parts `(bending, stretching, alignment)`.
+type Parts = (f64, f64, f64);
 
 fn to_points(flat: Vec<f64>) -> Array2<f64> {
     let n = flat.len() / 3;
@@ -53,25 +71,19 @@ fn params(e: f64, k: f64, beta: f64, ds: f64) -> FiberParams {
 /// `(bending, stretching, alignment)` parts of the discrete energy.
 #[pyfunction]
 #[pyo3(signature = (x, q_mid, e, k, beta, ds))]
-fn fiber_energy(py: Python<'_>, x: &Bound<'_, PyAny>, q_mid: Option<&Bound<'_, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<(f64, f64, f64)> {
-    let xa = points(x)?;
-    let qa = q_mid_checked(q_mid, &xa)?;
-    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+fn fiber_energy(py: Python<'_>, x: &Bound<'_, PyAny>, q_mid: Option<&Bound<'_, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<Parts> {
+    let arrays = FiberArrays::new(x, q_mid)?;
+    let (xs, qs) = arrays.slices()?;
     let en = detached(py, || FiberMechanics::new().energy(xs, qs, &params(e, k, beta, ds)))?;
     Ok((en.bending, en.stretching, en.alignment))
-}
-
-fn q_mid_checked<'py>(q: Option<&Bound<'py, PyAny>>, x: &PyReadonlyArrayDyn<'py, f64>) -> PyResult<Option<PyReadonlyArrayDyn<'py, f64>>> {
-    q_mid(q, x.shape()[0].saturating_sub(1))
 }
 
 /// Point forces `F_m = -∂ℰ_h/∂X_m`, shape `(M + 1, 3)`, and the energy parts.
 #[pyfunction]
 #[pyo3(signature = (x, q_mid, e, k, beta, ds))]
-fn fiber_forces<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, q_mid: Option<&Bound<'py, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<(Bound<'py, PyArray2<f64>>, (f64, f64, f64))> {
-    let xa = points(x)?;
-    let qa = q_mid_checked(q_mid, &xa)?;
-    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+fn fiber_forces<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, q_mid: Option<&Bound<'py, PyAny>>, e: f64, k: f64, beta: f64, ds: f64) -> PyResult<(Bound<'py, PyArray2<f64>>, Parts)> {
+    let arrays = FiberArrays::new(x, q_mid)?;
+    let (xs, qs) = arrays.slices()?;
     let (f, en) = detached(py, || {
         let mut f = vec![0.0; xs.len()];
         let en = FiberMechanics::new().forces(xs, qs, &params(e, k, beta, ds), &mut f)?;
@@ -159,9 +171,8 @@ fn fiber_relax<'py>(
     max_steps: usize,
     force_tol: f64,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-    let xa = points(x)?;
-    let qa = q_mid_checked(q_mid, &xa)?;
-    let (xs, qs) = (xa.as_slice()?, qa.as_ref().map(|q| q.as_slice()).transpose()?);
+    let arrays = FiberArrays::new(x, q_mid)?;
+    let (xs, qs) = arrays.slices()?;
     let o = RelaxOptions { radius, ev_strength, cutoff, dt, max_steps, force_tol };
     let (out, rep) = detached(py, || {
         let mut out = xs.to_vec();
