@@ -206,6 +206,14 @@ def test_euler_time_step_limit_of_six_point_kernel():
         fiber.euler_time_step_limit(h, 10.0, 1e-4, kernel="peskin4")
 
 
+def test_coincident_points_raise_numerical_error():
+    from activefiber.errors import NumericalError
+
+    X = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.1, 0, 0], [0.2, 0, 0]])
+    with pytest.raises(NumericalError, match="segment 1 has length"):
+        fiber.forces(X, fiber.FiberParams(ds=0.1))
+
+
 @pytest.mark.parametrize(
     "X, params, Q, match",
     [

@@ -48,7 +48,7 @@ mod walk;
 
 pub use error::FiberError;
 pub use mechanics::{
-    ghost_points, second_differences, stretch_stats, tangents, Energy, FiberMechanics,
+    ghost_points, second_differences, segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics,
     FiberParams, StretchStats,
 };
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};

@@ -240,6 +240,19 @@ pub fn tangents(x: &[f64], out: &mut [f64]) -> Result<(), FiberError> {
     Ok(())
 }
 
+/// Midpoints `(X_m + X_{m+1})/2` of the `M` segments into `out` (`3M` values): where the
+/// time step interpolates `Q` for the alignment term.
+pub fn segment_midpoints(x: &[f64], out: &mut [f64]) -> Result<(), FiberError> {
+    let n = n_points(x)?;
+    if out.len() != 3 * (n - 1) {
+        return Err(FiberError::OutLayout { len: out.len(), points: n - 1 });
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = 0.5 * (x[i] + x[i + 3]);
+    }
+    Ok(())
+}
+
 /// Minimum, maximum and mean of the stretch `|X_s| - 1` over the segments.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StretchStats {
@@ -418,6 +431,18 @@ mod tests {
             // one-sided third difference at the ends: (c_0 - c_{-1}) with c_{-1} = X_{-2} - 2X_{-1} + X_0
             assert!((g[0][i] - 2.0 * g[1][i] + x[i]).abs() < 1e-12);
             assert!((g[3][i] - 2.0 * g[2][i] + x[x.len() - 3 + i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn midpoints_average_consecutive_points() {
+        let x = bent_fiber(5, 0.1, 2);
+        let mut mid = vec![0.0; 12];
+        segment_midpoints(&x, &mut mid).unwrap();
+        for m in 0..4 {
+            for i in 0..3 {
+                assert_eq!(mid[3 * m + i], 0.5 * (x[3 * m + i] + x[3 * m + 3 + i]));
+            }
         }
     }
 
