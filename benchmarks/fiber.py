@@ -14,12 +14,23 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import header, median_time, table, write  # noqa: E402
+from _common import header, table, write  # noqa: E402
 
 import activefiber  # noqa: E402
 from activefiber import _engine, fiber  # noqa: E402
 
 H = 2.4 / 64  # grid spacing of the paper's 64³ scene
+
+
+def best_time(f, repeats: int = 20) -> float:
+    """Fastest of ``repeats`` calls after one warm-up: robust to the other jobs of a shared machine."""
+    f()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return min(times)
 
 
 def numpy_forces(X, E, K, beta, ds, q6=None):
@@ -54,15 +65,18 @@ def force_rows():
         A = np.random.default_rng(0).standard_normal((M, 3, 3))
         q6 = fiber.sym6(np.einsum("mij,mkj->mik", A, A) / 3.0)
         ref = numpy_forces(X, params.E, params.K, params.beta, params.ds, q6)
-        t_np = median_time(lambda: numpy_forces(X, params.E, params.K, params.beta, params.ds, q6), repeats=15)
+        t_np = best_time(lambda: numpy_forces(X, params.E, params.K, params.beta, params.ds, q6))
         for threads in (1, 2):
             activefiber.set_num_threads(threads)
             F = fiber.forces(X, params, q6)
             diff = np.abs(F - ref).max() / np.abs(ref).max()
-            t_api = median_time(lambda: fiber.forces(X, params, q6), repeats=15)
-            t_eng = median_time(lambda: _engine.fiber_forces(X, q6, params.E, params.K, params.beta, params.ds), repeats=15)
-            t_el = median_time(lambda: _engine.fiber_forces(X, None, params.E, params.K, params.beta, params.ds), repeats=15)
-            rows.append([M, threads, 1e3 * t_el, 1e3 * t_eng, 1e3 * t_api, 1e3 * t_np, t_np / t_eng, diff])
+            t_api = best_time(lambda: fiber.forces(X, params, q6))
+            t_eng = best_time(lambda: _engine.fiber_forces(X, q6, params.E, params.K, params.beta, params.ds))
+            core = _engine.FiberMechanics(params.E, params.K, params.beta, params.ds)
+            out = np.empty_like(X)
+            t_el = best_time(lambda: core.forces_into(X, None, out))
+            t_re = best_time(lambda: core.forces_into(X, q6, out))
+            rows.append([M, threads, 1e3 * t_el, 1e3 * t_re, 1e3 * t_eng, 1e3 * t_api, 1e3 * t_np, t_np / t_re, diff])
     activefiber.set_num_threads(os.cpu_count() or 1)
     return rows
 
@@ -159,14 +173,18 @@ def stability_rows():
 
 def main():
     notes = (
-        "Forces: `engine` is `_engine.fiber_forces` (Rust, output allocation included) with alignment "
-        "(`Q_mid` given), `elastic` the same without Q; `API` is `activefiber.fiber.forces` including "
-        "argument checks; NumPy is a vectorized implementation of the same discrete forces. "
+        "Forces with alignment (`Q_mid` given) unless marked elastic. `reused` is the time-step path: "
+        "`_engine.FiberMechanics.forces_into` (Rust buffers held, output written into a given array, "
+        "no allocation); `allocating` is `_engine.fiber_forces` (fresh buffers and output per call); "
+        "`API` is `activefiber.fiber.forces` with its argument checks; NumPy is a vectorized "
+        "implementation of the same discrete forces (max rel diff against it in the last column). "
+        "Fastest of 20 calls. "
         f"Fibers are random walks with Δs = h/2 (h = 2.4/64), stretched by up to 1%. Load average at "
         f"start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (the machine is shared)."
     )
     text = header("Fiber mechanics", notes) + "\n## Force evaluation\n\n"
-    text += table(["M", "threads", "elastic engine ms", "engine ms", "API ms", "NumPy ms", "NumPy/engine", "max rel diff"],
+    text += table(["M", "threads", "elastic reused ms", "reused ms", "allocating ms", "API ms", "NumPy ms",
+                   "NumPy/reused", "max rel diff"],
                   force_rows())
     text += (
         "\n## Relaxation of the paper-size fiber (64³ scene)\n\n"

@@ -206,6 +206,20 @@ def test_euler_time_step_limit_of_six_point_kernel():
         fiber.euler_time_step_limit(h, 10.0, 1e-4, kernel="peskin4")
 
 
+def test_reusable_force_evaluator_writes_the_same_forces_into_out():
+    params = fiber.FiberParams(E=0.3, K=10.0, beta=0.7, ds=0.05)
+    ff = fiber.FiberForces(params)
+    out = np.full((25, 3), np.nan)
+    for seed in (0, 1):  # reuse the same buffers
+        X = bent_stretched_fiber(24, params.ds, seed=seed)
+        Q = random_q(24, seed=seed)
+        e = ff(X, fiber.sym6(Q), out=out)
+        np.testing.assert_array_equal(out, fiber.forces(X, params, Q))
+        assert e == fiber.energy(X, params, Q)
+    with pytest.raises(ValueError, match="out"):
+        ff(X, None, out=np.zeros((24, 3)))
+
+
 def test_coincident_points_raise_numerical_error():
     from activefiber.errors import NumericalError
 

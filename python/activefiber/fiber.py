@@ -163,6 +163,43 @@ def forces(X, params, Q_mid=None) -> np.ndarray:
     return _call(_engine.fiber_forces, X, params, Q_mid)[0]
 
 
+class FiberForces:
+    """Reusable force evaluator for a time loop: holds the engine's work buffers and writes the
+    forces into a caller-provided array (no allocation per call at a fixed ``M``).
+
+    Parameters
+    ----------
+    params : FiberParams or mapping
+
+    Examples
+    --------
+    >>> ff = FiberForces(FiberParams(ds=0.02))          # doctest: +SKIP
+    >>> F = np.empty_like(X); e = ff(X, Q_mid, out=F)   # doctest: +SKIP
+    """
+
+    def __init__(self, params):
+        self.params = as_params(params)
+        p = self.params
+        self._core = _engine.FiberMechanics(p.E, p.K, p.beta, p.ds)
+
+    def __call__(self, X, Q_mid=None, out=None) -> float:
+        """Write ``F_m = -∂ℰ_h/∂X_m`` into ``out`` (allocated if ``None``) and return ``ℰ_h``.
+
+        ``X``: float64, C-contiguous, shape ``(M + 1, 3)`` (non-finite points are reported by the
+        engine); ``Q_mid``: ``(M, 6)`` float64 C-contiguous or ``(M, 3, 3)``; ``out``: float64,
+        C-contiguous, shape of ``X``. Use ``out=`` to avoid the allocation.
+        """
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != 3:
+            raise ValueError(f"X: shape {X.shape} is not allowed; expected (M + 1, 3)")
+        Q = Q_mid
+        if Q is not None and not (isinstance(Q, np.ndarray) and Q.shape == (X.shape[0] - 1, 6)):
+            Q = _q_mid(Q, X.shape[0] - 1)
+        if out is None:
+            out = np.empty_like(X)
+        return sum(self._core.forces_into(X, Q, out))
+
+
 def tangents(X) -> np.ndarray:
     """Unit tangents ``τ̂_m`` of the ``M`` segments, shape ``(M, 3)``."""
     return _engine.fiber_tangents(_points(X))

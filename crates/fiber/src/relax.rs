@@ -389,6 +389,20 @@ mod tests {
     }
 
     #[test]
+    fn excluded_volume_does_not_depend_on_thread_count() {
+        let p = FiberParams { e: 1e-4, k: 10.0, beta: 0.0, ds: 0.02 };
+        let x = random_walk(CHUNK + 700, p.ds, 0.5, 6).unwrap();
+        let o = RelaxOptions::for_fiber(&p, 0.5);
+        let run = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut f = vec![0.0; x.len()];
+            let e = pool.install(|| Relaxer::new().evaluate(&x, None, &p, &o, &mut f).unwrap());
+            (e, f)
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
     fn relaxation_decreases_energy_and_separates_strands() {
         let p = FiberParams { e: 1e-4, k: 10.0, beta: 0.0, ds: 0.02 };
         let mut x = random_walk(2000, p.ds, 0.5, 1).unwrap();

@@ -7,7 +7,9 @@ use crate::call::detached;
 use crate::errors::{Kind, ToPyErr};
 use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
 use ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use std::sync::Mutex;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -90,6 +92,46 @@ fn fiber_forces<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, q_mid: Option<&Boun
         Ok::<_, FiberError>((f, en))
     })?;
     Ok((to_points(f).into_pyarray(py), (en.bending, en.stretching, en.alignment)))
+}
+
+/// A force evaluator holding its work buffers: repeated calls at the same `M` do not allocate.
+#[pyclass(name = "FiberMechanics", module = "activefiber._engine", frozen)]
+pub struct PyFiberMechanics {
+    params: FiberParams,
+    mech: Mutex<FiberMechanics>,
+}
+
+#[pymethods]
+impl PyFiberMechanics {
+    #[new]
+    fn new(e: f64, k: f64, beta: f64, ds: f64) -> PyResult<Self> {
+        let params = params(e, k, beta, ds);
+        params.validate().map_err(crate::errors::to_pyerr)?;
+        Ok(PyFiberMechanics { params, mech: Mutex::new(FiberMechanics::new()) })
+    }
+
+    /// Write `F = -∂ℰ_h/∂X` into `out` (float64, C-contiguous, shape of `x`); return the parts.
+    #[pyo3(signature = (x, q_mid, out))]
+    fn forces_into(&self, py: Python<'_>, x: &Bound<'_, PyAny>, q_mid: Option<&Bound<'_, PyAny>>, out: &Bound<'_, PyAny>) -> PyResult<Parts> {
+        let arrays = FiberArrays::new(x, q_mid)?;
+        let (xs, qs) = arrays.slices()?;
+        let out = out
+            .cast::<PyArrayDyn<f64>>()
+            .map_err(|_| PyValueError::new_err("out: expected a numpy array of dtype float64"))?;
+        let mut out = out
+            .try_readwrite()
+            .map_err(|e| PyValueError::new_err(format!("out: the array cannot be written ({e}); it must not alias X")))?;
+        check_shape("out", out.shape(), &[Some(xs.len() / 3), Some(3)], "the shape of X")?;
+        let os = out
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out: the array must be C-contiguous"))?;
+        let p = self.params;
+        let en = detached(py, || {
+            let mut mech = self.mech.lock().unwrap_or_else(|e| e.into_inner());
+            mech.forces(xs, qs, &p, os)
+        })?;
+        Ok((en.bending, en.stretching, en.alignment))
+    }
 }
 
 /// Unit tangents of the `M` segments, shape `(M, 3)`.
@@ -205,6 +247,7 @@ fn fiber_euler_dt_limit(h: f64, k: f64, e: f64) -> (f64, f64) {
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyFiberMechanics>()?;
     m.add_function(wrap_pyfunction!(fiber_energy, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_forces, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_tangents, m)?)?;
