@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import header, table, write  # noqa: E402
+from _common import header, median_time, table, write  # noqa: E402
 
 import activefiber  # noqa: E402
 from activefiber import _engine, fiber  # noqa: E402
@@ -25,12 +25,7 @@ H = 2.4 / 64  # grid spacing of the paper's 64³ scene
 def best_time(f, repeats: int = 20) -> float:
     """Fastest of ``repeats`` calls after one warm-up: robust to the other jobs of a shared machine."""
     f()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return min(median_time(f, repeats=1, warmup=0) for _ in range(repeats))
 
 
 def numpy_forces(X, E, K, beta, ds, q6=None):
