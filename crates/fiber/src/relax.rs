@@ -248,8 +248,11 @@ impl Relaxer {
                 if d < rc {
                     let (phi, dphi) = shifted(d, rc);
                     energy += eps * phi;
-                    for k in 0..3 {
-                        g[k] += eps * dphi * p[k] / r;
+                    if r > 0.0 {
+                        // (at the centre the wall force is zero by symmetry)
+                        for k in 0..3 {
+                            g[k] += eps * dphi * p[k] / r;
+                        }
                     }
                 }
                 for k in 0..3 {
