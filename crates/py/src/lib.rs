@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 mod arrays;
 mod call;
 mod errors;
+mod fiber;
 mod grid;
 mod ib;
 mod threads;
@@ -20,5 +21,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;
+    fiber::register(m)?;
     Ok(())
 }
