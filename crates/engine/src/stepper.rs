@@ -1,7 +1,15 @@
-//! The stepper: state, buffers and the order of operations of one step.
+//! The stepper: the scene's components, their buffers, and the order of one step
+//! (DESIGN.md 2.5):
+//!
+//! 1. fiber: Q at the segment midpoints, forces `F^n` spread to the faces, tangent field `T^n`;
+//! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip);
+//! 3. fiber and tracers: `X^{n+1} = X^n + Δt S*[u^n](X^n)`;
+//! 4. Q: `(I - κΔ) Q^{n+1} (+ B Λ) = H^n` with the closure contracted once per point.
 
+use crate::domain::{Flow, QSolver};
+use crate::lagrangian::{Fiber, Mover};
 use crate::{q_rhs, EngineError, Phase, PhaseTimers, SuspensionParams};
-use activefiber_grid::{operators, Grid, HelmholtzSolver, StokesSolver, SYM_COMPONENTS};
+use activefiber_grid::{operators, Grid, SYM_COMPONENTS};
 use rayon::prelude::*;
 
 /// `out = S_B(Q):A` at every point of 6-component structure-of-arrays fields; returns how many
@@ -10,55 +18,43 @@ pub trait Closure: Send + Sync {
     fn contract(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> usize;
 }
 
-/// The flow solve `u = L⁻¹ f` (periodic, or constrained by no slip on the sphere).
-pub trait FlowSolve: Send {
-    fn solve(&mut self, f: &[f64], u: &mut [f64]) -> Result<(), EngineError>;
-}
-
-/// The implicit Q solve `(I - κΔ) Q = H` for the 6 components (periodic, or with anchoring).
-pub trait QSolve: Send {
-    fn solve(&mut self, h: &[f64], q: &mut [f64]) -> Result<(), EngineError>;
-}
-
-impl FlowSolve for StokesSolver {
-    fn solve(&mut self, f: &[f64], u: &mut [f64]) -> Result<(), EngineError> {
-        StokesSolver::solve(self, f, u, None).map_err(|e| EngineError::Invalid(e.to_string()))
-    }
-}
-
-/// The periodic Q solve: one screened Poisson solve per component.
-pub struct PeriodicQSolve {
-    pub solver: HelmholtzSolver,
-    pub kappa: f64,
-}
-
-impl QSolve for PeriodicQSolve {
-    fn solve(&mut self, h: &[f64], q: &mut [f64]) -> Result<(), EngineError> {
-        self.solver.solve(h, self.kappa, q).map_err(|e| EngineError::Invalid(e.to_string()))
-    }
-}
-
 /// The suspension's fields and work buffers (all allocated once).
-struct Suspension {
-    params: SuspensionParams,
+pub struct Suspension {
+    pub params: SuspensionParams,
     closure: Box<dyn Closure>,
-    solve: Box<dyn QSolve>,
-    q: Vec<f64>,
+    solver: QSolver,
+    pub q: Vec<f64>,
+    masked: Vec<f64>,
     grad_u: Vec<f64>,
     adv: Vec<f64>,
     a: Vec<f64>,
     sa: Vec<f64>,
     h: Vec<f64>,
+    t: Vec<f64>,
+    work: Vec<f64>,
 }
 
-/// One scene's time stepper.
+impl Suspension {
+    pub fn new(grid: &Grid, params: SuspensionParams, closure: Box<dyn Closure>, solver: QSolver, q: Vec<f64>) -> Result<Self, EngineError> {
+        let size = grid.size();
+        if q.len() != 6 * size {
+            return Err(EngineError::Invalid(format!("Q: {} values given, expected 6 n³ = {}", q.len(), 6 * size)));
+        }
+        let z6 = || vec![0.0; 6 * size];
+        Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), work: vec![0.0; 3 * size] })
+    }
+}
+
+/// One scene's time stepper, built from the components the scene uses.
 pub struct Stepper {
     grid: Grid,
     dt: f64,
     step: u64,
     time: f64,
     suspension: Option<Suspension>,
-    flow: Option<Box<dyn FlowSolve>>,
+    flow: Option<Flow>,
+    fiber: Option<Fiber>,
+    tracers: Option<Mover>,
     force: Vec<f64>,
     u: Vec<f64>,
     timers: PhaseTimers,
@@ -66,39 +62,17 @@ pub struct Stepper {
 }
 
 impl Stepper {
-    /// A stepper for the active suspension alone in a periodic box.
-    pub fn periodic_suspension(grid: Grid, dt: f64, params: SuspensionParams, closure: Box<dyn Closure>, q0: Vec<f64>) -> Result<Self, EngineError> {
-        let flow: Option<Box<dyn FlowSolve>> = if params.sigma_a != 0.0 { Some(Box::new(StokesSolver::new(grid))) } else { None };
-        let solve = Box::new(PeriodicQSolve { solver: HelmholtzSolver::new(grid), kappa: params.d_t * dt });
-        Self::new(grid, dt, Some((params, closure, solve as Box<dyn QSolve>, q0)), flow)
-    }
-
-    /// Compose a stepper from its parts; `suspension` is `(params, closure, Q solve, Q⁰)`.
-    pub fn new(grid: Grid, dt: f64, suspension: Option<(SuspensionParams, Box<dyn Closure>, Box<dyn QSolve>, Vec<f64>)>, flow: Option<Box<dyn FlowSolve>>) -> Result<Self, EngineError> {
+    /// Compose a stepper. `flow` may be `None` only when nothing drives a flow.
+    pub fn new(grid: Grid, dt: f64, suspension: Option<Suspension>, flow: Option<Flow>, fiber: Option<Fiber>, tracers: Option<Mover>) -> Result<Self, EngineError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(EngineError::Invalid(format!("dt = {dt} is not allowed: the time step must be positive")));
         }
+        let drives = fiber.is_some() || suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0);
+        if drives && flow.is_none() {
+            return Err(EngineError::Invalid("a scene with a fiber or an active suspension needs a flow solver".into()));
+        }
         let size = grid.size();
-        let suspension = match suspension {
-            Some((params, closure, solve, q)) => {
-                if q.len() != 6 * size {
-                    return Err(EngineError::Invalid(format!("Q: {} values given, expected 6 n³ = {}", q.len(), 6 * size)));
-                }
-                Some(Suspension {
-                    params,
-                    closure,
-                    solve,
-                    q,
-                    grad_u: vec![0.0; 9 * size],
-                    adv: vec![0.0; 6 * size],
-                    a: vec![0.0; 6 * size],
-                    sa: vec![0.0; 6 * size],
-                    h: vec![0.0; 6 * size],
-                })
-            }
-            None => None,
-        };
-        Ok(Stepper { grid, dt, step: 0, time: 0.0, suspension, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], flow, timers: PhaseTimers::default(), projected: 0 })
+        Ok(Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0 })
     }
 
     pub fn grid(&self) -> &Grid {
@@ -113,9 +87,20 @@ impl Stepper {
     pub fn dt(&self) -> f64 {
         self.dt
     }
-    /// The suspension's Q (6 n³), if the scene has one.
+    pub fn suspension(&self) -> Option<&Suspension> {
+        self.suspension.as_ref()
+    }
     pub fn q(&self) -> Option<&[f64]> {
         self.suspension.as_ref().map(|s| s.q.as_slice())
+    }
+    pub fn fiber(&self) -> Option<&Fiber> {
+        self.fiber.as_ref()
+    }
+    pub fn fiber_points(&self) -> Option<&[f64]> {
+        self.fiber.as_ref().map(|f| f.mover.x.as_slice())
+    }
+    pub fn tracer_points(&self) -> Option<&[f64]> {
+        self.tracers.as_ref().map(|t| t.x.as_slice())
     }
     /// The face velocity of the last step (3 n³).
     pub fn velocity(&self) -> &[f64] {
@@ -129,60 +114,101 @@ impl Stepper {
         self.timers.take()
     }
 
-    /// Restore an exact state (from a checkpoint).
-    pub fn set_state(&mut self, step: u64, time: f64, q: Option<&[f64]>) -> Result<(), EngineError> {
-        if let (Some(s), Some(q)) = (self.suspension.as_mut(), q) {
-            if q.len() != s.q.len() {
-                return Err(EngineError::Invalid(format!("Q: {} values given, expected {}", q.len(), s.q.len())));
+    /// Restore an exact state (from a checkpoint): arrays must match the scene's sizes.
+    pub fn set_state(&mut self, step: u64, time: f64, q: Option<&[f64]>, fiber: Option<&[f64]>, tracers: Option<&[f64]>) -> Result<(), EngineError> {
+        fn copy(name: &str, dst: &mut [f64], src: &[f64]) -> Result<(), EngineError> {
+            if dst.len() != src.len() {
+                return Err(EngineError::Invalid(format!("{name}: {} values given, the scene has {}", src.len(), dst.len())));
             }
-            s.q.copy_from_slice(q);
+            dst.copy_from_slice(src);
+            Ok(())
+        }
+        if let (Some(s), Some(q)) = (self.suspension.as_mut(), q) {
+            copy("Q", &mut s.q, q)?;
+        }
+        if let (Some(f), Some(x)) = (self.fiber.as_mut(), fiber) {
+            copy("fiber", &mut f.mover.x, x)?;
+        }
+        if let (Some(t), Some(x)) = (self.tracers.as_mut(), tracers) {
+            copy("tracers", &mut t.x, x)?;
         }
         self.step = step;
         self.time = time;
         Ok(())
     }
 
-    /// Advance `steps` steps; stops at the first non-finite field with the state of that step.
+    /// Advance `steps` steps; stops at the first non-finite field, naming it.
     pub fn run(&mut self, steps: u64) -> Result<(), EngineError> {
         for _ in 0..steps {
-            self.advance()?;
+            self.advance().map_err(|e| match e {
+                EngineError::Blowup { field, .. } => EngineError::Blowup { step: self.step + 1, time: self.time + self.dt, field },
+                other => other,
+            })?;
         }
         Ok(())
     }
 
     fn advance(&mut self) -> Result<(), EngineError> {
         let grid = self.grid;
+        let dt = self.dt;
         let timers = &mut self.timers;
+        let beta = self.suspension.as_ref().map_or(0.0, |s| s.params.beta);
         // 1-2. Forces and the flow.
         if let Some(flow) = self.flow.as_mut() {
-            match self.suspension.as_ref() {
-                Some(s) if s.params.sigma_a != 0.0 => {
-                    timers.time(Phase::Pointwise, || {
-                        operators::tensor_divergence(&grid, &s.q, &mut self.force);
-                        let sa = s.params.sigma_a;
-                        self.force.par_iter_mut().for_each(|v| *v *= sa);
-                    });
-                }
+            match self.suspension.as_mut() {
+                Some(s) if s.params.sigma_a != 0.0 => timers.time(Phase::Pointwise, || {
+                    let src: &[f64] = match s.solver.inside() {
+                        Some(inside) => {
+                            mask(&s.q, inside, &mut s.masked);
+                            &s.masked
+                        }
+                        None => &s.q,
+                    };
+                    operators::tensor_divergence(&grid, src, &mut self.force);
+                    let sa = s.params.sigma_a;
+                    self.force.par_iter_mut().for_each(|v| *v *= sa);
+                }),
                 _ => self.force.fill(0.0),
             }
+            if let Some(fiber) = self.fiber.as_mut() {
+                let q = self.suspension.as_ref().map(|s| s.q.as_slice());
+                timers.time(Phase::Fiber, || fiber.forces(q, &mut self.force))?;
+                if let Some(s) = self.suspension.as_mut().filter(|_| beta != 0.0) {
+                    timers.time(Phase::Spreading, || fiber.tangent_tensor(&mut s.t, &mut s.work))?;
+                }
+            }
+            let phase = if matches!(flow, Flow::Sphere(_)) { Phase::Constrained } else { Phase::Transforms };
             let (force, u) = (&self.force, &mut self.u);
-            timers.time(Phase::Transforms, || flow.solve(force, u))?;
+            timers.time(phase, || flow.solve(force, u))?;
+        }
+        // 3. Lagrangian points move with the current velocity.
+        if let Some(fiber) = self.fiber.as_mut() {
+            timers.time(Phase::Spreading, || fiber.mover.advance(&self.u, dt))?;
+        }
+        if let Some(tr) = self.tracers.as_mut() {
+            timers.time(Phase::Spreading, || tr.locate().and_then(|_| tr.advance(&self.u, dt)))?;
         }
         // 4. The suspension.
         if let Some(s) = self.suspension.as_mut() {
             let u = &self.u;
+            let with_t = self.fiber.is_some() && beta != 0.0;
             timers.time(Phase::Pointwise, || {
                 operators::velocity_gradient(&grid, u, &mut s.grad_u);
                 operators::advection(&grid, u, &s.q, &mut s.adv);
-                strain_rate(&s.grad_u, &mut s.a);
+                strain_plus_alignment(&s.grad_u, if with_t { Some((beta, &s.t)) } else { None }, &mut s.a);
             });
             let projected = timers.time(Phase::Closure, || s.closure.contract(&s.q, &s.a, &mut s.sa));
             self.projected += projected as u64;
-            timers.time(Phase::Pointwise, || q_rhs(&s.params, self.dt, &s.q, &s.grad_u, &s.adv, &s.sa, None, &mut s.h));
-            timers.time(Phase::Transforms, || s.solve.solve(&s.h, &mut s.q))?;
+            timers.time(Phase::Pointwise, || {
+                q_rhs(&s.params, dt, &s.q, &s.grad_u, &s.adv, &s.sa, if with_t { Some(&s.t) } else { None }, &mut s.h);
+                s.solver.prepare_rhs(&mut s.h);
+            });
+            let phase = if s.solver.inside().is_some() { Phase::Constrained } else { Phase::Transforms };
+            let Suspension { solver, h, q, .. } = s;
+            timers.time(phase, || solver.solve(h, q))?;
         }
         self.step += 1;
-        self.time = self.step as f64 * self.dt;
+        self.time = self.step as f64 * dt;
         if let Some(s) = &self.suspension {
             if !all_finite(&s.q) {
                 return Err(EngineError::Blowup { step: self.step, time: self.time, field: "Q" });
@@ -191,18 +217,38 @@ impl Stepper {
         if !all_finite(&self.u) {
             return Err(EngineError::Blowup { step: self.step, time: self.time, field: "u" });
         }
+        if let Some(f) = &self.fiber {
+            if !all_finite(&f.mover.x) {
+                return Err(EngineError::Blowup { step: self.step, time: self.time, field: "fiber" });
+            }
+        }
         Ok(())
     }
 }
 
-/// `E = (G + Gᵀ)/2` in the 6-component layout from the 9-component velocity gradient.
-fn strain_rate(g: &[f64], e: &mut [f64]) {
+/// `χ Q`: Q inside the fluid region, zero outside.
+fn mask(q: &[f64], inside: &[bool], out: &mut [f64]) {
+    let size = inside.len();
+    out.par_chunks_mut(size).zip(q.par_chunks(size)).for_each(|(o, qc)| {
+        for p in 0..size {
+            o[p] = if inside[p] { qc[p] } else { 0.0 };
+        }
+    });
+}
+
+/// `A = E + β T` with `E = (G + Gᵀ)/2` from the 9-component velocity gradient.
+fn strain_plus_alignment(g: &[f64], t: Option<(f64, &[f64])>, a: &mut [f64]) {
     let size = g.len() / 9;
-    e.par_chunks_mut(size).enumerate().for_each(|(c, ec)| {
+    a.par_chunks_mut(size).enumerate().for_each(|(c, ac)| {
         let (i, j) = SYM_COMPONENTS[c];
         let (gij, gji) = (&g[(3 * i + j) * size..][..size], &g[(3 * j + i) * size..][..size]);
         for p in 0..size {
-            ec[p] = 0.5 * (gij[p] + gji[p]);
+            ac[p] = 0.5 * (gij[p] + gji[p]);
+        }
+        if let Some((beta, t)) = t {
+            for (v, tv) in ac.iter_mut().zip(&t[c * size..(c + 1) * size]) {
+                *v += beta * tv;
+            }
         }
     });
 }

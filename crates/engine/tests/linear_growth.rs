@@ -11,8 +11,8 @@
 //! `(1 + dt a) / (1 + dt D_T k_h²)` with `a = -σ_a cos²(kh/2)/5 - 6 D_R`: the tests check the
 //! stepper against that exactly, and against the continuum rate within the stated errors.
 
-use activefiber_engine::{Closure, Stepper, SuspensionParams};
-use activefiber_grid::{Grid, NodeKind};
+use activefiber_engine::{Closure, Flow, QSolver, Stepper, Suspension, SuspensionParams};
+use activefiber_grid::{Grid, HelmholtzSolver, NodeKind, StokesSolver};
 
 struct IsotropicClosure;
 
@@ -62,7 +62,10 @@ fn measured_rate(n: usize, sigma_a: f64, d_r: f64, d_t: f64, dt: f64, steps: u64
     let amp = |q: &[f64]| q[size..2 * size].iter().zip(&basis).map(|(a, b)| a * b).sum::<f64>();
     let a0 = amp(&q);
     let params = SuspensionParams { sigma_a, d_t, d_r, beta: 0.0 };
-    let mut st = Stepper::periodic_suspension(grid, dt, params, Box::new(IsotropicClosure), q).unwrap();
+    let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: d_t * dt };
+    let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
+    let flow = Some(Flow::Periodic(StokesSolver::new(grid)));
+    let mut st = Stepper::new(grid, dt, Some(suspension), flow, None, None).unwrap();
     st.run(steps).unwrap();
     let measured = (amp(st.q().unwrap()) / a0).ln() / st.time();
     let h = grid.h();

@@ -1,0 +1,116 @@
+//! Where the fluid lives: the periodic box, or the sphere with no slip and anchored Q.
+//!
+//! The sphere's exterior is kept inert (DESIGN.md 2.3): no active stress outside (the active
+//! stress is computed from `χ Q` with χ the indicator of the ball), and the explicit Q right
+//! side outside is replaced by the boundary value extended radially, `Q_b(x/|x|)`, so Q outside
+//! relaxes to the anchoring and the field is continuous across the wall.
+
+use crate::EngineError;
+use activefiber_grid::{Grid, HelmholtzSolver, NodeKind, StokesSolver, SYM_COMPONENTS};
+use activefiber_sphere::{ConstrainedHelmholtz, ConstrainedStokes};
+use rayon::prelude::*;
+
+/// `Q_b = ν nn + ((1 - ν)/2)(I - nn)` (DESIGN.md correction 1: trace 1) in the 6-component order.
+pub fn anchoring(nu: f64, n: [f64; 3]) -> [f64; 6] {
+    std::array::from_fn(|c| {
+        let (i, j) = SYM_COMPONENTS[c];
+        let nn = n[i] * n[j];
+        let delta = if i == j { 1.0 } else { 0.0 };
+        nu * nn + 0.5 * (1.0 - nu) * (delta - nn)
+    })
+}
+
+/// The sphere's data the step needs besides the solvers.
+pub struct SphereData {
+    /// Cell centres inside the ball (by flat index).
+    pub inside: Vec<bool>,
+    /// Q_b at the markers, `Nb × 6` point-major.
+    pub boundary_q: Vec<f64>,
+    /// Radially extended Q_b at every centre, `6 n³` (used outside only).
+    pub exterior_q: Vec<f64>,
+}
+
+impl SphereData {
+    pub fn new(grid: &Grid, radius: f64, nu: f64, marker_normals: &[f64]) -> Self {
+        let n = grid.n();
+        let size = grid.size();
+        let mut inside = vec![false; size];
+        let mut exterior_q = vec![0.0; 6 * size];
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    let x = [grid.coord(NodeKind::Center, 0, i), grid.coord(NodeKind::Center, 1, j), grid.coord(NodeKind::Center, 2, k)];
+                    let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+                    let p = grid.idx(i, j, k);
+                    inside[p] = r < radius;
+                    let nrm = if r > 0.0 { [x[0] / r, x[1] / r, x[2] / r] } else { [0.0, 0.0, 1.0] };
+                    let qb = anchoring(nu, nrm);
+                    for c in 0..6 {
+                        exterior_q[c * size + p] = qb[c];
+                    }
+                }
+            }
+        }
+        let boundary_q = marker_normals.chunks(3).flat_map(|nm| anchoring(nu, [nm[0], nm[1], nm[2]])).collect();
+        SphereData { inside, boundary_q, exterior_q }
+    }
+}
+
+/// The flow solve.
+pub enum Flow {
+    Periodic(StokesSolver),
+    Sphere(Box<ConstrainedStokes>),
+}
+
+impl Flow {
+    pub fn solve(&mut self, f: &[f64], u: &mut [f64]) -> Result<(), EngineError> {
+        match self {
+            Flow::Periodic(s) => s.solve(f, u, None).map_err(|e| EngineError::Invalid(e.to_string())),
+            Flow::Sphere(s) => {
+                s.solve(f, u);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The implicit Q solve `(I - κΔ) Q = H` (with anchoring on the sphere).
+pub enum QSolver {
+    Periodic { solver: HelmholtzSolver, kappa: f64 },
+    Sphere { solver: Box<ConstrainedHelmholtz>, data: SphereData },
+}
+
+impl QSolver {
+    /// Replace the exterior right side by the extended anchoring (sphere only).
+    pub fn prepare_rhs(&self, h: &mut [f64]) {
+        if let QSolver::Sphere { data, .. } = self {
+            let size = data.inside.len();
+            h.par_chunks_mut(size).enumerate().for_each(|(c, hc)| {
+                let ext = &data.exterior_q[c * size..(c + 1) * size];
+                for p in 0..size {
+                    if !data.inside[p] {
+                        hc[p] = ext[p];
+                    }
+                }
+            });
+        }
+    }
+
+    pub fn solve(&mut self, h: &[f64], q: &mut [f64]) -> Result<(), EngineError> {
+        match self {
+            QSolver::Periodic { solver, kappa } => solver.solve(h, *kappa, q).map_err(|e| EngineError::Invalid(e.to_string())),
+            QSolver::Sphere { solver, data } => {
+                solver.solve(h, &data.boundary_q, q);
+                Ok(())
+            }
+        }
+    }
+
+    /// Indicator of the fluid region at centres (`None`: everywhere).
+    pub fn inside(&self) -> Option<&[bool]> {
+        match self {
+            QSolver::Sphere { data, .. } => Some(&data.inside),
+            QSolver::Periodic { .. } => None,
+        }
+    }
+}

@@ -1,0 +1,156 @@
+//! Lagrangian components: the fiber (forces spread to the grid, tangents to the suspension,
+//! moved by the interpolated velocity) and passive tracers (moved only).
+
+use crate::EngineError;
+use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics, FiberParams, StretchStats};
+use activefiber_grid::{Grid, NodeKind};
+use activefiber_ib::{Kernel, Placement, Spreader};
+
+fn ib_err(e: impl std::fmt::Display) -> EngineError {
+    EngineError::Invalid(e.to_string())
+}
+
+/// How the fiber's tangents enter the suspension (DESIGN.md 2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TangentField {
+    /// The paper's `τ = π r_h² S[τ̂ Δs]`, then `ττ`.
+    Vector,
+    /// Head-tail symmetric `T = π r_h² S[τ̂τ̂ Δs]`.
+    Tensor,
+}
+
+/// Points moved with `dX/dt = S*[u](X)` (forward Euler).
+pub struct Mover {
+    pub x: Vec<f64>,
+    faces: Spreader,
+    velocity: Vec<f64>,
+}
+
+impl Mover {
+    pub fn new(grid: Grid, kernel: &'static dyn Kernel, x: Vec<f64>) -> Result<Self, EngineError> {
+        let mut faces = Spreader::new(grid, kernel, Placement::Faces);
+        faces.set_points(&x).map_err(ib_err)?;
+        let velocity = vec![0.0; x.len()];
+        Ok(Mover { x, faces, velocity })
+    }
+    /// Recompute the kernel weights at the current positions.
+    pub fn locate(&mut self) -> Result<(), EngineError> {
+        self.faces.set_points(&self.x).map_err(ib_err)
+    }
+    /// `X += dt S*[u](X)` with the weights of the last [`Mover::locate`].
+    pub fn advance(&mut self, u: &[f64], dt: f64) -> Result<(), EngineError> {
+        self.faces.interpolate(u, 3, &mut self.velocity).map_err(ib_err)?;
+        for (x, v) in self.x.iter_mut().zip(&self.velocity) {
+            *x += dt * v;
+        }
+        Ok(())
+    }
+    pub fn spreader(&self) -> &Spreader {
+        &self.faces
+    }
+}
+
+/// The elastic fiber and its buffers.
+pub struct Fiber {
+    pub params: FiberParams,
+    pub mover: Mover,
+    mech: FiberMechanics,
+    forces: Vec<f64>,
+    mids: Vec<f64>,
+    tau: Vec<f64>,
+    q_mid: Vec<f64>,
+    centres: Spreader,
+    tangent_field: TangentField,
+    /// `π r_h²`: cross-section of the fiber that turns spread tangents into a field.
+    tau_scale: f64,
+    values: Vec<f64>,
+    last_energy: Energy,
+}
+
+impl Fiber {
+    pub fn new(grid: Grid, kernel: &'static dyn Kernel, params: FiberParams, x: Vec<f64>, tangent_field: TangentField, r_h: f64) -> Result<Self, EngineError> {
+        params.validate().map_err(ib_err)?;
+        let m = x.len() / 3 - 1;
+        let comps = match tangent_field {
+            TangentField::Vector => 3,
+            TangentField::Tensor => 6,
+        };
+        Ok(Fiber {
+            params,
+            mover: Mover::new(grid, kernel, x)?,
+            mech: FiberMechanics::new(),
+            forces: vec![0.0; 3 * (m + 1)],
+            mids: vec![0.0; 3 * m],
+            tau: vec![0.0; 3 * m],
+            q_mid: vec![0.0; 6 * m],
+            centres: Spreader::new(grid, kernel, Placement::Nodes(NodeKind::Center)),
+            tangent_field,
+            tau_scale: std::f64::consts::PI * r_h * r_h,
+            values: vec![0.0; comps * m],
+            last_energy: Energy::default(),
+        })
+    }
+
+    /// Step 1 of DESIGN.md 2.5: locate the points, interpolate Q at the segment midpoints,
+    /// compute the forces `F^n` and spread them into `force` (added).
+    pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
+        self.mover.locate()?;
+        segment_midpoints(&self.mover.x, &mut self.mids).map_err(ib_err)?;
+        self.centres.set_points(&self.mids).map_err(ib_err)?;
+        let q_mid = match q {
+            Some(q) if self.params.beta != 0.0 => {
+                self.centres.interpolate(q, 6, &mut self.q_mid).map_err(ib_err)?;
+                Some(self.q_mid.as_slice())
+            }
+            _ => None,
+        };
+        self.last_energy = self.mech.forces(&self.mover.x, q_mid, &self.params, &mut self.forces).map_err(|e| {
+            if e.is_numerical() {
+                EngineError::Blowup { step: 0, time: 0.0, field: "fiber" }
+            } else {
+                ib_err(e)
+            }
+        })?;
+        self.mover.spreader().spread_add(&self.forces, 3, None, force).map_err(ib_err)
+    }
+
+    /// The tangent tensor `T` at centres (`6 n³`) from the fiber at the located positions.
+    pub fn tangent_tensor(&mut self, t_field: &mut [f64], work: &mut [f64]) -> Result<(), EngineError> {
+        tangents(&self.mover.x, &mut self.tau).map_err(ib_err)?;
+        let w = self.tau_scale * self.params.ds;
+        let m = self.tau.len() / 3;
+        match self.tangent_field {
+            TangentField::Vector => {
+                for (v, t) in self.values.iter_mut().zip(&self.tau) {
+                    *v = w * t;
+                }
+                self.centres.spread(&self.values, 3, None, work).map_err(ib_err)?;
+                let size = t_field.len() / 6;
+                for (c, &(i, j)) in activefiber_grid::SYM_COMPONENTS.iter().enumerate() {
+                    for p in 0..size {
+                        t_field[c * size + p] = work[i * size + p] * work[j * size + p];
+                    }
+                }
+            }
+            TangentField::Tensor => {
+                for s in 0..m {
+                    let t = &self.tau[3 * s..3 * s + 3];
+                    for (c, &(i, j)) in activefiber_grid::SYM_COMPONENTS.iter().enumerate() {
+                        self.values[6 * s + c] = w * t[i] * t[j];
+                    }
+                }
+                self.centres.spread(&self.values, 6, None, t_field).map_err(ib_err)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Energy of the last force evaluation (bending, stretching, alignment).
+    pub fn energy(&self) -> Energy {
+        self.last_energy
+    }
+
+    pub fn stretch(&self) -> Result<StretchStats, EngineError> {
+        stretch_stats(&self.mover.x, self.params.ds).map_err(ib_err)
+    }
+}
