@@ -1,0 +1,70 @@
+//! The fiber and tracers in the coupled step, periodic box.
+
+use activefiber_engine::{Closure, Fiber, Flow, Mover, QSolver, Stepper, Suspension, SuspensionParams, TangentField};
+use activefiber_fiber::FiberParams;
+use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
+use activefiber_ib::kernel;
+
+struct IsotropicClosure;
+impl Closure for IsotropicClosure {
+    fn contract(&self, _q: &[f64], a: &[f64], out: &mut [f64]) -> usize {
+        let size = a.len() / 6;
+        for p in 0..size {
+            let tr = a[p] + a[3 * size + p] + a[5 * size + p];
+            for c in 0..6 {
+                out[c * size + p] = (matches!(c, 0 | 3 | 5) as u8 as f64 * tr + 2.0 * a[c * size + p]) / 15.0;
+            }
+        }
+        0
+    }
+}
+
+/// A bent planar fiber (an arc of a circle) of `m` segments of length `ds`.
+fn arc(m: usize, ds: f64, radius: f64) -> Vec<f64> {
+    (0..=m).flat_map(|i| {
+        let th = i as f64 * ds / radius - 0.5 * m as f64 * ds / radius;
+        [radius * th.sin(), radius * (1.0 - th.cos()) - 0.3, 0.1]
+    }).collect()
+}
+
+#[test]
+fn test_passive_fiber_in_passive_fluid_loses_energy_monotonically() {
+    let grid = Grid::new(16, 2.0).unwrap();
+    let k = kernel("bkp6").unwrap();
+    let ds = 0.5 * grid.h();
+    let params = FiberParams { e: 1e-2, k: 1.0, beta: 0.0, ds };
+    // slightly stretched as well as bent
+    let x: Vec<f64> = arc(30, ds, 0.4).iter().map(|v| v * 1.02).collect();
+    let fiber = Fiber::new(grid, k, params, x, TangentField::Vector, 1.4685 * grid.h()).unwrap();
+    let flow = Some(Flow::Periodic(StokesSolver::new(grid)));
+    let mut st = Stepper::new(grid, 0.01, None, flow, Some(fiber), None).unwrap();
+    let mut energies = Vec::new();
+    for _ in 0..200 {
+        st.run(1).unwrap();
+        energies.push(st.fiber().unwrap().energy().total());
+    }
+    for w in energies.windows(2) {
+        assert!(w[1] <= w[0], "energy rose: {energies:?}");
+    }
+    assert!(energies[199] < 0.8 * energies[0], "energy barely relaxed: {} -> {}", energies[0], energies[199]);
+}
+
+#[test]
+fn test_tracers_in_a_quiescent_suspension_do_not_move() {
+    let grid = Grid::new(16, 2.0).unwrap();
+    let size = grid.size();
+    let mut q = vec![0.0; 6 * size];
+    for c in [0, 3, 5] {
+        q[c * size..(c + 1) * size].fill(1.0 / 3.0);
+    }
+    let params = SuspensionParams { sigma_a: -1.0, d_t: 1e-3, d_r: 1e-3, beta: 0.0 };
+    let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: 1e-3 * 0.05 };
+    let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
+    let x0: Vec<f64> = (0..60).map(|i| ((i * 7919) % 997) as f64 / 997.0 * 2.0 - 1.0).collect();
+    let tracers = Mover::new(grid, kernel("bkp6").unwrap(), x0.clone()).unwrap();
+    let flow = Some(Flow::Periodic(StokesSolver::new(grid)));
+    let mut st = Stepper::new(grid, 0.05, Some(suspension), flow, None, Some(tracers)).unwrap();
+    st.run(20).unwrap();
+    let moved = st.tracer_points().unwrap().iter().zip(&x0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved < 1e-14, "tracers moved by {moved}");
+}
