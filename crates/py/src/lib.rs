@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 
 mod arrays;
 mod call;
+mod closure;
 mod errors;
 mod grid;
 mod threads;
@@ -18,5 +19,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     threads::register(m)?;
     grid::register(m)?;
+    closure::register(m)?;
     Ok(())
 }

@@ -1,0 +1,101 @@
+//! `BinghamClosure`: the fitted Bingham closure, `S_B(Q):A` and the full fourth moment.
+
+use crate::arrays::f64_array;
+use crate::call::detached;
+use crate::errors::{Kind, ToPyErr};
+use activefiber_closure::{BinghamClosure, ClosureError, MomentTable};
+use ndarray::{ArrayD, IxDyn};
+use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+impl ToPyErr for ClosureError {
+    fn kind(&self) -> Kind {
+        Kind::InvalidInput
+    }
+    fn message(&self) -> String {
+        self.to_string()
+    }
+}
+
+/// Check a structure-of-arrays symmetric field: shape `(6, ...)`.
+fn sym_field_shape(name: &str, shape: &[usize]) -> PyResult<()> {
+    if shape.is_empty() || shape[0] != 6 {
+        return Err(PyValueError::new_err(format!(
+            "{name}: shape {shape:?} is not allowed; expected (6, ...) with components xx, xy, xz, yy, yz, zz"
+        )));
+    }
+    Ok(())
+}
+
+/// The Bingham closure built from the arrays of the coefficient file.
+#[pyclass(name = "BinghamClosure", module = "activefiber._engine", frozen)]
+pub struct PyBinghamClosure {
+    core: BinghamClosure,
+}
+
+#[pymethods]
+impl PyBinghamClosure {
+    #[new]
+    fn new(r_breaks: &Bound<'_, PyAny>, s_breaks: &Bound<'_, PyAny>, coeffs: &Bound<'_, PyAny>, tolerance: f64) -> PyResult<Self> {
+        let rb = f64_array(r_breaks, "r_breaks")?;
+        let sb = f64_array(s_breaks, "s_breaks")?;
+        let c = f64_array(coeffs, "coeffs")?;
+        let shape = c.shape().to_vec();
+        if shape.len() != 5 || shape[2] != 3 || shape[3] != shape[4] || shape[3] == 0 {
+            return Err(PyValueError::new_err(format!(
+                "coeffs: shape {shape:?} is not allowed; expected (patches_r, patches_s, 3, degree+1, degree+1)"
+            )));
+        }
+        let table = MomentTable::new(rb.as_slice().expect("checked contiguous"), sb.as_slice().expect("checked contiguous"), shape[3] - 1, c.as_slice().expect("checked contiguous"))
+            .map_err(crate::errors::to_pyerr)?;
+        let core = BinghamClosure::new(table, tolerance).map_err(crate::errors::to_pyerr)?;
+        Ok(PyBinghamClosure { core })
+    }
+
+    #[getter]
+    fn degree(&self) -> usize {
+        self.core.table().degree()
+    }
+
+    /// `S_B(Q):A` on `(6, ...)` fields; returns `(out, projected)`.
+    fn contract<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
+        let q = f64_array(q, "q")?;
+        let a = f64_array(a, "a")?;
+        sym_field_shape("q", q.shape())?;
+        if a.shape() != q.shape() {
+            return Err(PyValueError::new_err(format!(
+                "a: shape {:?} is not allowed; expected the shape of q, {:?}",
+                a.shape(),
+                q.shape()
+            )));
+        }
+        let shape = q.shape().to_vec();
+        let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
+        let (out, count) = detached(py, || {
+            let mut out = ArrayD::<f64>::zeros(IxDyn(&shape));
+            let count = self.core.contract(qs, as_, out.as_slice_mut().expect("fresh array"))?;
+            Ok::<_, ClosureError>((out, count))
+        })?;
+        Ok((out.into_pyarray(py), count))
+    }
+
+    /// Full fourth moments of a `(6, m)` field; returns `(S of shape (m, 3, 3, 3, 3), projected)`.
+    fn fourth_moment<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
+        let q = f64_array(q, "q")?;
+        sym_field_shape("q", q.shape())?;
+        let m = q.len() / 6;
+        let qs = q.as_slice().expect("checked contiguous");
+        let (out, count) = detached(py, || {
+            let mut out = ArrayD::<f64>::zeros(IxDyn(&[m, 3, 3, 3, 3]));
+            let count = self.core.fourth_moment(qs, out.as_slice_mut().expect("fresh array"))?;
+            Ok::<_, ClosureError>((out, count))
+        })?;
+        Ok((out.into_pyarray(py), count))
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyBinghamClosure>()?;
+    Ok(())
+}

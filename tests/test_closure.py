@@ -1,0 +1,152 @@
+"""Bingham closure: shipped fit against the ground truth, identities, covariance, projection."""
+
+import numpy as np
+import pytest
+
+from activefiber import closure
+from activefiber.closure import table, truth
+
+
+def rotations(rng, m):
+    q, r = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    return q * np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]
+
+
+def eigenframe_tensor(s):
+    """Full eigenframe tensors (m, 3, 3, 3, 3) from S_iijj (m, 3, 3)."""
+    m = s.shape[0]
+    out = np.zeros((m, 3, 3, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            if i == j:
+                out[:, i, i, i, i] = s[:, i, i]
+            else:
+                out[:, i, i, j, j] = out[:, i, j, i, j] = out[:, i, j, j, i] = s[:, i, j]
+    return out
+
+
+def feasible_points(rng):
+    """Ordered eigenvalues over the feasible set: interior, edges, isotropic corner, near-uniaxial."""
+    r = np.concatenate([rng.random(60), 1 - 10 ** rng.uniform(-5, -1, 20), np.linspace(0, 0.99, 12),
+                        np.linspace(0, 0.99, 12), 1e-5 * rng.random(6)])
+    s = np.concatenate([rng.random(80), np.zeros(12), np.ones(12), rng.random(6)])
+    mu1, mu2, mu3 = table.from_square(r, s)
+    for top in (0.98, 0.995):
+        m3 = np.linspace((1 - top) / 2, 1e-5, 12)
+        mu1 = np.concatenate([mu1, np.full(12, top)])
+        mu2 = np.concatenate([mu2, 1 - top - m3])
+        mu3 = np.concatenate([mu3, m3])
+    keep = mu3 < 1 / 3 - 1e-12
+    return mu1[keep], mu2[keep], mu3[keep]
+
+
+def test_fourth_moment_matches_ground_truth_within_1e_10():
+    rng = np.random.default_rng(5)
+    mu1, mu2, mu3 = feasible_points(rng)
+    rot = rotations(rng, mu1.size)
+    q = np.einsum("mia,ma,mja->mij", rot, np.stack([mu1, mu2, mu3], 1), rot)
+    exact = np.einsum("mia,mjb,mkc,mld,mabcd->mijkl", rot, rot, rot, rot,
+                      eigenframe_tensor(truth.eigenframe_moments(mu1, mu2)))
+    s, projected = closure.fourth_moment(q, return_projected=True)
+    assert projected == 0
+    assert np.abs(s - exact).max() <= 1e-10
+
+
+def test_isotropic_value_is_exact():
+    d = np.eye(3)
+    iso = (np.einsum("ij,kl->ijkl", d, d) + np.einsum("ik,jl->ijkl", d, d)
+           + np.einsum("il,jk->ijkl", d, d)) / 15
+    assert np.abs(closure.fourth_moment(np.eye(3) / 3) - iso).max() <= 3e-17
+
+
+def test_trace_identities_hold_to_round_off():
+    rng = np.random.default_rng(7)
+    mu = rng.dirichlet([0.5, 0.5, 0.5], 40)
+    rot = rotations(rng, 40)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    s = closure.fourth_moment(q)
+    assert np.abs(np.einsum("miikl->mkl", s) - q).max() <= 1e-15
+    assert np.abs(np.einsum("mijkk->mij", s) - q).max() <= 1e-15
+    assert np.abs(closure.contract(q, np.broadcast_to(np.eye(3), q.shape)) - q).max() <= 1e-15
+
+
+def test_rotation_covariance():
+    rng = np.random.default_rng(11)
+    mu = rng.dirichlet([1.0, 1.0, 1.0], 30)
+    rot, spin = rotations(rng, 30), rotations(rng, 30)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    q_rot = np.einsum("mia,mab,mjb->mij", spin, q, spin)
+    s, s_rot = closure.fourth_moment(q), closure.fourth_moment(q_rot)
+    expect = np.einsum("mia,mjb,mkc,mld,mabcd->mijkl", spin, spin, spin, spin, s)
+    assert np.abs(s_rot - expect).max() <= 1e-14
+
+
+def test_contract_equals_full_tensor_contraction_with_leading_shape():
+    rng = np.random.default_rng(13)
+    mu = rng.dirichlet([1.0, 1.0, 1.0], 6)
+    rot = rotations(rng, 6)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot).reshape(2, 3, 3, 3)
+    a = rng.normal(size=(2, 3, 3, 3))
+    a = a + np.swapaxes(a, -1, -2)
+    s = closure.fourth_moment(q)
+    assert s.shape == (2, 3, 3, 3, 3, 3)
+    b = closure.contract(q, a)
+    assert b.shape == a.shape
+    assert np.abs(b - np.einsum("...ijkl,...kl->...ij", s, a)).max() <= 1e-14
+
+
+def test_engine_matches_numpy_reference_evaluator():
+    rng = np.random.default_rng(17)
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 50), axis=1)
+    ref = table.Table.load().moments(mu[:, 0], mu[:, 1], mu[:, 2])
+    s = closure.fourth_moment(np.einsum("ma,ab->mab", mu, np.eye(3)))
+    got = np.stack([[s[:, i, i, j, j] for j in range(3)] for i in range(3)], -1).transpose(1, 0, 2)
+    assert np.abs(got - ref).max() <= 1e-14
+
+
+def test_infeasible_q_are_projected_and_counted():
+    rng = np.random.default_rng(19)
+    rot = rotations(rng, 4)
+    mu = np.array([[0.7, 0.4, -0.1], [0.5, 0.3, 0.3], [0.6, 0.4, -1e-13], [0.5, 0.3, 0.2]])
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    s, projected = closure.fourth_moment(q, return_projected=True)
+    assert projected == 2  # negative eigenvalue, trace 1.1; -1e-13 is within the tolerance
+    # Euclidean projections onto the simplex: (0.65, 0.35, 0) and (0.4667, 0.2667, 0.2667).
+    proj = np.array([[0.65, 0.35, 0.0], [0.5 - 0.1 / 3, 0.3 - 0.1 / 3, 0.3 - 0.1 / 3]])
+    q_proj = np.einsum("mia,ma,mja->mij", rot[:2], proj, rot[:2])
+    assert np.abs(s[:2] - closure.fourth_moment(q_proj)).max() <= 1e-14
+    assert np.abs(np.einsum("miikl->mkl", s[:2]) - q_proj).max() <= 1e-15
+
+
+def test_nonsymmetric_input_raises():
+    q = np.eye(3) / 3
+    a = np.arange(9.0).reshape(3, 3)
+    with pytest.raises(ValueError, match="A: the matrices must be symmetric"):
+        closure.contract(q, a)
+    with pytest.raises(ValueError, match="Q: shape"):
+        closure.fourth_moment(np.zeros((3, 2)))
+
+
+def test_ground_truth_matches_brute_force_sphere_quadrature():
+    # Independent rule: Gauss-Legendre in cos(theta) about e3, trapezoid in phi, at moderate order.
+    mu1 = np.array([0.5, 0.7, 0.45])
+    mu2 = np.array([0.3, 0.2, 0.45])
+    lam = truth.bingham_exponents(mu1, mu2)
+    x, w = np.polynomial.legendre.leggauss(200)
+    phi = np.linspace(0, 2 * np.pi, 401)[:-1]
+    z, ph = np.meshgrid(x, phi, indexing="ij")
+    st = np.sqrt(1 - z**2)
+    p = np.stack([st * np.cos(ph), st * np.sin(ph), z])
+    for k in range(3):
+        f = np.exp(lam[k, 0] * p[0] ** 2 + lam[k, 1] * p[1] ** 2) * w[:, None]
+        f /= f.sum()
+        m2 = np.einsum("iab,ab->i", p**2, f)
+        m4 = np.einsum("iab,jab,ab->ij", p**2, p**2, f)
+        assert np.abs(m2 - [mu1[k], mu2[k], 1 - mu1[k] - mu2[k]]).max() <= 1e-13
+        assert np.abs(m4 - truth.eigenframe_moments(mu1[k:k + 1], mu2[k:k + 1])[0]).max() <= 1e-13
+
+
+def test_shipped_table_records_format_and_accuracy():
+    t = table.Table.load()
+    assert t.metadata["format_version"] == table.FORMAT_VERSION
+    assert t.metadata["max_error_S"] <= 1e-10
