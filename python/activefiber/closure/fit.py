@@ -39,8 +39,14 @@ def fitted_values(mu1, mu2, mu3) -> np.ndarray:
 
 
 def build(degree: int, uniform: int, levels_r: int, levels_s: int) -> Table:
-    rb = graded_breaks(uniform, levels_r)
-    sb = graded_breaks(uniform, levels_s)
+    """The graded piecewise table (the shipped design)."""
+    table = build_on(degree, graded_breaks(uniform, levels_r), graded_breaks(uniform, levels_s))
+    table.metadata.update(uniform_patches=uniform, graded_levels=[levels_r, levels_s])
+    return table
+
+
+def build_on(degree: int, rb: np.ndarray, sb: np.ndarray) -> Table:
+    """Interpolate the ground truth at the Chebyshev points of every patch of breaks rb x sb."""
     n = degree + 1
     x = _cheb_nodes(n)
     rr = 0.5 * (rb[:-1, None] + rb[1:, None]) + 0.5 * (rb[1:, None] - rb[:-1, None]) * x  # (nr, n)
@@ -57,8 +63,6 @@ def build(degree: int, uniform: int, levels_r: int, levels_s: int) -> Table:
         "S_k = S_1111, S_1122, S_2222 in the eigenframe, r = 1 - 3 mu3, "
         "s = (mu1 - mu2)/(mu1 + mu2 - 2 mu3); see activefiber/closure/table.py",
         degree=degree,
-        uniform_patches=uniform,
-        graded_levels=[levels_r, levels_s],
         patches=[len(rb) - 1, len(sb) - 1],
         generator="python -m activefiber.closure.fit",
     )
@@ -81,6 +85,12 @@ def check_points(rng: np.random.Generator, m: int = 4000):
         mu2 = np.concatenate([mu2, 1 - top - m3])
     keep = (1 - 3 * mu3) > 1e-12  # the isotropic point itself is exact by construction
     return mu1[keep], mu2[keep], mu3[keep]
+
+
+def truncated(table: Table, degree: int) -> Table:
+    """The same patches with each Chebyshev series truncated to ``degree`` (a cheaper evaluator)."""
+    c = np.ascontiguousarray(table.coeffs[..., : degree + 1, : degree + 1])
+    return Table(table.r_breaks, table.s_breaks, c, dict(table.metadata, degree=degree))
 
 
 def max_error(table: Table, mu1, mu2, mu3) -> float:

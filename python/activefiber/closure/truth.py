@@ -132,6 +132,8 @@ def _solve_kappa(mu1, mu2, tol: float = 2e-16, max_iter: int = 100):
         # round-off (κ is tested against itself, not against the much larger λ2).
         done = (np.abs(step) <= 1e-10 * (1.0 + np.abs(lam[idx]))).all(1)
         done |= np.abs(res).max(1) <= tol
+        # At huge exponents the quadrature's own noise (~1e-13 in μ1 - μ2) is the floor.
+        done |= (np.abs(res[:, 0]) <= 1e-13) & (np.abs(res[:, 1]) <= 1e-13 * target[idx, 1])
         active[idx[done]] = False
     if active.any():
         raise RuntimeError(f"Bingham Newton did not converge at {int(active.sum())} points")

@@ -1,0 +1,169 @@
+"""Bingham closure benchmark: work-precision of evaluator designs and throughput of `contract`.
+
+Writes benchmarks/results/closure.md. Errors are max |S_iijj - truth| over the check set of
+`activefiber.closure.fit.check_points` (the whole feasible set, edges, near-uniaxial lines);
+costs are the engine's `contract` on 64³ points (eigen-decomposition, projection, table,
+contraction, rotation back). Baseline in the same run: the NumPy reference evaluator
+(`numpy.linalg.eigh` + `Table.moments` + einsum contraction) on the same points.
+
+Usage: python benchmarks/closure.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+import activefiber
+from activefiber import _engine
+from activefiber.closure import TOLERANCE, Table, fit, truth
+from activefiber.closure.table import graded_breaks
+
+N = 64
+OUT = Path(__file__).resolve().parent / "results" / "closure.md"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def random_q_field(rng, n):
+    """A (6, n, n, n) field of feasible Q with eigenvalues spread over the triangle, and A."""
+    m = n**3
+    mu = -np.sort(-rng.dirichlet([0.7, 0.7, 0.7], m), axis=1)
+    rot, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    a = rng.normal(size=(m, 3, 3))
+    a = a + np.swapaxes(a, 1, 2)
+    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, n, n, n))
+    a6 = np.ascontiguousarray(a[:, rows, cols].T.reshape(6, n, n, n))
+    return q6, a6, q, a
+
+
+def best_time(f, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def engine(table: Table):
+    return _engine.BinghamClosure(table.r_breaks, table.s_breaks, np.ascontiguousarray(table.coeffs), TOLERANCE)
+
+
+def numpy_contract(table: Table, q, a):
+    lam, vec = np.linalg.eigh(q)
+    lam, vec = lam[:, ::-1], vec[:, :, ::-1]
+    s = table.moments(lam[:, 0], lam[:, 1], lam[:, 2])
+    ap = np.einsum("mka,mkl,mlb->mab", vec, a, vec)
+    bp = 2 * s * ap
+    idx = np.arange(3)
+    bp[:, idx, idx] = np.einsum("mij,mjj->mi", s, ap)
+    return np.einsum("mia,mab,mjb->mij", vec, bp, vec)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="skip the global-Chebyshev designs")
+    args = ap.parse_args()
+    rng = np.random.default_rng(2026)
+    q6, a6, q, a = random_q_field(rng, N)
+    m = N**3
+    pts = fit.check_points(np.random.default_rng(20221), 2000)
+    exact = truth.eigenframe_moments(pts[0], pts[1])
+
+    shipped = Table.load()
+    designs = []
+    if not args.quick:
+        for deg in (16, 32):  # one global tensor Chebyshev on the mapped square (Weady et al.-like)
+            designs.append((f"global Chebyshev, degree {deg}", fit.build_on(deg, np.array([0.0, 1.0]), np.array([0.0, 1.0]))))
+        designs.append(("graded patches 16x16, degree 9",
+                        fit.build_on(9, graded_breaks(4, 11), graded_breaks(4, 11))))
+    for deg in (5, 7):
+        designs.append((f"shipped patches {shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}, truncated to degree {deg}",
+                        fit.truncated(shipped, deg)))
+    designs.append((f"shipped: patches {shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}, degree {shipped.degree}", shipped))
+
+    activefiber.set_num_threads(1)
+    t_np = best_time(lambda: numpy_contract(shipped, q[: m // 8], a[: m // 8]), 2) * 8
+    rows = []
+    for name, table in designs:
+        err = float(np.abs(table.moments(*pts) - exact).max())
+        core = engine(table)
+        core.contract(q6, a6)
+        t1 = best_time(lambda: core.contract(q6, a6), 5)
+        rows.append((name, table.degree, err, 1e9 * t1 / m, m / t1 / 1e6))
+        print(rows[-1])
+
+    core = engine(shipped)
+    through = {}
+    for threads in (1, 2):
+        activefiber.set_num_threads(threads)
+        core.contract(q6, a6)
+        t = best_time(lambda: core.contract(q6, a6), 10)
+        through[threads] = m / t / 1e6
+    # Accuracy of the engine against the NumPy reference on the same field (same table).
+    b6, _ = core.contract(q6, a6)
+    ref = numpy_contract(shipped, q[:4096], a[:4096])
+    rows_, cols_ = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    dev = float(np.abs(b6.reshape(6, -1)[:, :4096].T - ref[:, rows_, cols_]).max())
+    load = os.getloadavg()
+
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
+    lines = [
+        "# Bingham closure: work-precision and throughput",
+        "",
+        f"Machine: {nproc} cores, {cpu_model()}; date {date}; load average at the end "
+        f"{load[0]:.1f} (the machine is shared; timings are best of several runs).",
+        f"Check set: {pts[0].size} eigenvalue triples over the feasible set (random, r clustered to "
+        "μ3 = 3e-6, oblate and prolate edges, isotropic neighbourhood, μ1 = 0.98 and 0.995 lines).",
+        f"Cost: `contract` of {N}³ random feasible Q (eigenvalues Dirichlet(0.7)) with symmetric A, 1 thread.",
+        "",
+        "## Work-precision (1 thread)",
+        "",
+        "| evaluator | degree | max error of S | ns / point | M contractions / s |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, deg, err, ns, mps in rows:
+        lines.append(f"| {name} | {deg} | {err:.1e} | {ns:.0f} | {mps:.2f} |")
+    lines.append(f"| baseline: NumPy reference (eigh + table + einsum), shipped table | {shipped.degree} | same | "
+                 f"{1e9 * t_np / m:.0f} | {m / t_np / 1e6:.2f} |")
+    lines += [
+        "",
+        f"## Throughput of `contract` on {N}³ points, shipped table",
+        "",
+        "| threads | M contractions / s |",
+        "|---:|---:|",
+        f"| 1 | {through[1]:.2f} |",
+        f"| 2 | {through[2]:.2f} |",
+        "",
+        f"Target 20 M/s on 2 threads at max error 1e-10: "
+        f"{'met' if through[2] >= 20 else 'not met'} ({through[2]:.1f} M/s).",
+        f"Engine vs NumPy reference on the same points: max difference {dev:.1e}.",
+        "",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
