@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 
 mod arrays;
 mod call;
+mod closure;
 mod errors;
 mod fiber;
 mod grid;
@@ -22,5 +23,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     grid::register(m)?;
     ib::register(m)?;
     fiber::register(m)?;
+    closure::register(m)?;
     Ok(())
 }
