@@ -22,9 +22,29 @@ __all__ = [
     "ActiveFiberError",
     "NumericalError",
     "SceneError",
+    "Scene",
+    "Simulation",
+    "open_run",
     "set_num_threads",
     "get_num_threads",
 ]
+
+
+def __getattr__(name):
+    # Scene, Simulation and open_run import h5py and the engine: load them on first use.
+    if name == "Scene":
+        from .scene import Scene
+
+        return Scene
+    if name == "Simulation":
+        from .simulation import Simulation
+
+        return Simulation
+    if name == "open_run":
+        from .output import open_run
+
+        return open_run
+    raise AttributeError(f"module 'activefiber' has no attribute {name!r}")
 
 
 def set_num_threads(n: int) -> None:

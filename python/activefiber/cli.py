@@ -79,9 +79,50 @@ def _cmd_stability(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    """Run a scene (a built-in name or a TOML file) into an HDF5 run file."""
+    from . import set_num_threads
+    from .errors import NumericalError, SceneError
+    from .output import OutputExistsError
+    from .scene import Scene
+    from .simulation import Simulation
+
+    if args.threads:
+        set_num_threads(args.threads)
+    try:
+        scene = Scene.load(args.scene)
+        sim = Simulation(scene, output=args.output, resume=args.resume, overwrite=args.overwrite,
+                         progress=not args.quiet)
+        print(f"activefiber: scene {scene.name!r}, {scene.time.total_steps()} steps -> {sim.path}",
+              file=sys.stderr)
+        t0 = time.perf_counter()
+        path = sim.run()
+    except (SceneError, OutputExistsError, FileNotFoundError) as e:
+        print(f"activefiber: {e}", file=sys.stderr)
+        return 2
+    except NumericalError as e:
+        print(f"activefiber: the run stopped: {e}\nEvery frame before it is kept in {sim.path}.", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"\nactivefiber: interrupted; checkpoint written. Continue with --resume ({sim.path}).", file=sys.stderr)
+        return 130
+    print(f"activefiber: done in {time.perf_counter() - t0:.1f} s. Output: {path} (open it with "
+          f"activefiber.open_run({str(path)!r}) or in ParaView via {path.with_suffix('.xdmf')})", file=sys.stderr)
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="activefiber", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scene: a built-in name (e.g. quickstart) or a TOML file")
+    run.add_argument("scene", help="built-in scene name or path to a scene TOML file")
+    run.add_argument("-o", "--output", help="run file (default: the scene's output.path)")
+    mode = run.add_mutually_exclusive_group()
+    mode.add_argument("--resume", action="store_true", help="continue the run file from its last checkpoint")
+    mode.add_argument("--overwrite", action="store_true", help="replace an existing run file")
+    run.add_argument("--threads", type=int, default=0, help="worker threads (default: all cores)")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    run.set_defaults(func=_cmd_run)
     demo = sub.add_parser("demo", help="a short demonstration of the grid solvers")
     demo.add_argument("--sizes", type=int, nargs="+", default=[16, 32, 64])
     demo.set_defaults(func=_cmd_demo)

@@ -50,6 +50,7 @@ class Domain:
     radius          sphere radius [R], > 0 (sphere only)
     marker_spacing  boundary marker spacing [h], in (0, 4] (sphere only)
     kernel          regularized delta function: "bkp6" (6-point C3, default) or "peskin4"
+    tikhonov        relative diagonal shift of the boundary mobility matrices, >= 0 (0: none)
     """
 
     kind: str = _spec("sphere", "sphere or periodic", choices=("sphere", "periodic"))
@@ -58,6 +59,7 @@ class Domain:
     radius: float = _spec(1.0, "sphere radius [R], > 0", _positive)
     marker_spacing: float = _spec(1.5, "marker spacing [h], in (0, 4]", lambda v: 0 < v <= 4)
     kernel: str = _spec("bkp6", "bkp6 or peskin4", choices=("bkp6", "peskin4"))
+    tikhonov: float = _spec(0.0, ">= 0", _nonneg)
 
     @property
     def h(self) -> float:

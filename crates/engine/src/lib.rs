@@ -8,6 +8,7 @@
 //! A scene's components are chosen once when the [`Stepper`] is built; an absent component
 //! (no fiber, no tracers, no suspension, no flow) costs nothing in the step.
 
+mod bingham;
 mod domain;
 mod error;
 mod lagrangian;

@@ -20,17 +20,3 @@ where
         Err(payload) => Err(panic_error(payload)),
     }
 }
-
-/// Like [`detached`] for infallible core calls.
-pub fn detached_ok<T: Send, F: FnOnce() -> T + Send>(py: Python<'_>, f: F) -> PyResult<T> {
-    detached(py, move || Ok::<T, std::convert::Infallible>(f()))
-}
-
-impl ToPyErr for std::convert::Infallible {
-    fn kind(&self) -> crate::errors::Kind {
-        match *self {}
-    }
-    fn message(&self) -> String {
-        match *self {}
-    }
-}

@@ -31,7 +31,7 @@ fn sym_field_shape(name: &str, shape: &[usize]) -> PyResult<()> {
 /// The Bingham closure built from the arrays of the coefficient file.
 #[pyclass(name = "BinghamClosure", module = "activefiber._engine", frozen)]
 pub struct PyBinghamClosure {
-    core: BinghamClosure,
+    pub(crate) core: BinghamClosure,
 }
 
 #[pymethods]

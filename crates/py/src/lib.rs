@@ -14,6 +14,7 @@ mod errors;
 mod fiber;
 mod grid;
 mod ib;
+mod stepper;
 mod threads;
 
 #[pymodule]
@@ -24,5 +25,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     ib::register(m)?;
     fiber::register(m)?;
     closure::register(m)?;
+    stepper::register(m)?;
     Ok(())
 }

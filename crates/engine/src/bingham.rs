@@ -1,0 +1,10 @@
+//! The fitted Bingham closure as the engine's [`Closure`].
+
+use crate::Closure;
+use activefiber_closure::BinghamClosure;
+
+impl Closure for BinghamClosure {
+    fn contract(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> usize {
+        BinghamClosure::contract(self, q, a, out).expect("the stepper sizes every field as 6 n³")
+    }
+}

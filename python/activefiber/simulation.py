@@ -1,0 +1,371 @@
+"""The driver: from a validated scene to a run file, one Rust call per chunk of steps.
+
+:class:`Simulation` builds the initial state (perturbed isotropic Q, relaxed random fiber,
+uniform tracers), the engine's stepper (which forms or loads the sphere's matrices) and the run
+file, then advances in chunks between events of its handlers. Handlers act on a cadence in steps,
+as Dedalus' file handlers do: the frame writer, the checkpoint and the progress display are three
+handlers of one mechanism (:class:`Handler`).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .output import RunWriter, prepare_path
+from .scene import Scene
+
+#: Symmetric tensor components of engine fields, in storage order.
+SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+DIAGNOSTICS_FIBER = ("fiber_energy", "fiber_bending", "fiber_stretching", "fiber_alignment",
+                     "stretch_max", "stretch_mean", "stretch_min")
+DIAGNOSTICS_ALWAYS = ("max_u", "closure_projections", "seconds_per_step")
+DIAGNOSTICS_SUSPENSION = ("order_mean", "order_max")
+PHASES = ("transforms", "closure", "spreading", "constrained", "fiber", "pointwise")
+
+
+def default_cache_dir() -> Path:
+    """``$ACTIVEFIBER_CACHE``, else ``$XDG_CACHE_HOME/activefiber``, else ``~/.cache/activefiber``."""
+    import os
+
+    if os.environ.get("ACTIVEFIBER_CACHE"):
+        return Path(os.environ["ACTIVEFIBER_CACHE"])
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return base / "activefiber"
+
+
+def isotropic_q(n: int, amplitude: float, seed: int, grid) -> np.ndarray:
+    """``I/3`` plus a smooth random traceless symmetric perturbation of max amplitude
+    ``amplitude``: white noise smoothed over about two cells by a screened Poisson solve."""
+    q = np.zeros((6, n, n, n))
+    for c, (i, j) in enumerate(SYM):
+        if i == j:
+            q[c] = 1.0 / 3.0
+    if amplitude == 0:
+        return q
+    rng = np.random.default_rng(seed)
+    noise = grid.solve_helmholtz(np.ascontiguousarray(rng.standard_normal((6, n, n, n))), (2 * grid.h) ** 2)
+    trace = (noise[0] + noise[3] + noise[5]) / 3.0
+    for c in (0, 3, 5):
+        noise[c] -= trace
+    noise *= amplitude / np.abs(noise).max()
+    return np.ascontiguousarray(q + noise)
+
+
+def suspension_order(q6: np.ndarray, inside=None) -> tuple[float, float]:
+    """Mean and max of ``s = (3 λ_max(Q) - 1)/2`` over the fluid cells."""
+    full = np.empty(q6.shape[1:] + (3, 3))
+    for c, (i, j) in enumerate(SYM):
+        full[..., i, j] = q6[c]
+        full[..., j, i] = q6[c]
+    s = 1.5 * np.linalg.eigvalsh(full)[..., -1] - 0.5
+    if inside is not None:
+        s = s[inside]
+    return float(s.mean()), float(s.max())
+
+
+def midplane(field: np.ndarray) -> np.ndarray:
+    """The z = 0 cross section of centre fields ``(c, n, n, n)``: mean of the two middle layers."""
+    n = field.shape[-1]
+    return 0.5 * (field[..., n // 2 - 1] + field[..., n // 2])
+
+
+def face_to_centre(u: np.ndarray) -> np.ndarray:
+    """Face velocities ``(3, n, n, n)`` averaged to the cell centres."""
+    return np.stack([0.5 * (u[d] + np.roll(u[d], -1, axis=d)) for d in range(3)])
+
+
+# ---- handlers -------------------------------------------------------------------------------
+@dataclass
+class Handler:
+    """Acts every ``every`` steps (and at the end when ``at_end``)."""
+
+    every: int
+    at_end: bool = True
+
+    def due(self, step: int, last: int) -> bool:
+        return step % self.every == 0 or (self.at_end and step == last)
+
+    def __call__(self, sim: "Simulation") -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+@dataclass
+class FrameWriter(Handler):
+    """Appends one frame (positions, fields, diagnostics, timings) and refreshes the XDMF."""
+
+    def __call__(self, sim):
+        sim.write_frame()
+
+
+@dataclass
+class Checkpointer(Handler):
+    """Writes the exact state into the run file's checkpoint slots."""
+
+    def __call__(self, sim):
+        sim.write_checkpoint()
+
+
+@dataclass
+class Progress(Handler):
+    """A progress bar on a terminal, one log line per call otherwise."""
+
+    stream: object = field(default=sys.stderr)
+    _t0: float = field(default=0.0)
+    _s0: int = field(default=0)
+
+    def __call__(self, sim):
+        now = _time.perf_counter()
+        if not self._t0:
+            self._t0, self._s0 = now, sim.step
+            return
+        done = sim.step - self._s0
+        rate = done / max(now - self._t0, 1e-9)
+        left = (sim.total_steps - sim.step) / rate if rate > 0 else math.inf
+        frac = sim.step / sim.total_steps
+        text = (f"step {sim.step}/{sim.total_steps}  t = {sim.time:.4g}  {rate:.3g} steps/s  "
+                f"remaining {_fmt_seconds(left)}")
+        if getattr(self.stream, "isatty", lambda: False)():
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {text}   ")
+            if sim.step == sim.total_steps:
+                self.stream.write("\n")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def _fmt_seconds(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(s)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+# ---- the simulation -------------------------------------------------------------------------
+class Simulation:
+    """Run a scene.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene (``Scene.load(name_or_path)``).
+    output : path-like, optional
+        Run file; default ``scene.output.path``.
+    resume, overwrite : bool
+        Continue an existing run from its newest checkpoint, or replace it. Without either, an
+        existing output is an error.
+    cache_dir : path-like, optional
+        Where the sphere's factors are cached (default :func:`default_cache_dir`); ``False``
+        disables the cache.
+    progress : bool
+        Show progress on stderr.
+    """
+
+    def __init__(self, scene: Scene, output=None, resume: bool = False, overwrite: bool = False,
+                 cache_dir=None, progress: bool = False):
+        self.scene = scene.validate()
+        self.path = Path(output or scene.output.path)
+        prepare_path(self.path, resume=resume, overwrite=overwrite)
+        self.resume = resume
+        self.cache_dir = None if cache_dir is False else Path(cache_dir or default_cache_dir())
+        self.total_steps = scene.time.total_steps()
+        out = scene.output
+        self.handlers: list[Handler] = [FrameWriter(out.every), Checkpointer(out.checkpoint_every)]
+        if progress:
+            self.handlers.append(Progress(out.every))
+        self.stepper = None
+        self.writer = None
+        self.r_h = None
+        self._last_wall = None
+
+    # ---- building ---------------------------------------------------------------------------
+    def _initial_state(self):
+        from .grid import PeriodicGrid
+
+        s, d = self.scene, self.scene.domain
+        grid = PeriodicGrid(d.n, d.length)
+        q0 = isotropic_q(d.n, s.suspension.perturbation, s.suspension.seed, grid) if s.suspension.enabled else None
+        fiber = None
+        radius = d.radius if d.kind == "sphere" else 0.4 * d.length
+        if s.fiber.enabled:
+            from . import fiber as fib
+            from .ib import hydrodynamic_radius
+
+            self.r_h = hydrodynamic_radius(d.kernel, grid)
+            ds = s.fiber.ds_over_h * d.h
+            length = s.fiber.length or fib.fiber_length(s.fiber.phi, self.r_h, radius)
+            params = fib.FiberParams(E=s.fiber.E, K=s.fiber.K, beta=s.suspension.beta, ds=ds)
+            m = fib.n_segments(length, ds)
+            if s.fiber.relax_steps > 0:
+                fiber, _ = fib.initial_conformation(m, params, radius=radius, seed=s.fiber.seed,
+                                                    max_steps=s.fiber.relax_steps)
+            else:
+                fiber = fib.random_conformation(m, ds, radius, s.fiber.seed)
+            self.fiber_params = params
+        tracers = None
+        if s.tracers.count:
+            rng = np.random.default_rng(s.tracers.seed)
+            pts = rng.uniform(-1, 1, size=(4 * s.tracers.count + 64, 3))
+            pts = pts[np.einsum("ij,ij->i", pts, pts) < 1][: s.tracers.count] * radius
+            tracers = np.ascontiguousarray(pts)
+        return q0, fiber, tracers
+
+    def _config(self) -> dict:
+        s, d = self.scene, self.scene.domain
+        cfg = {"dt": s.time.dt, "domain": d.kind, "kernel": d.kernel, "radius": d.radius,
+               "marker_spacing": d.marker_spacing * d.h, "tikhonov": d.tikhonov,
+               "cache_dir": str(self.cache_dir) if self.cache_dir else None, "nu": s.suspension.nu,
+               "sigma_a": s.suspension.sigma_a, "D_T": s.suspension.D_T, "D_R": s.suspension.D_R,
+               "beta": s.suspension.beta, "tangent_field": s.suspension.tangent_field}
+        if s.fiber.enabled:
+            cfg.update(E=s.fiber.E, K=s.fiber.K, ds=s.fiber.ds_over_h * d.h, r_h=self.r_h)
+        return cfg
+
+    def _layout(self, q0, fiber, tracers) -> dict:
+        n = self.scene.domain.n
+        fields = {}
+        kind = self.scene.output.fields
+        if kind == "full":
+            fields = {"u": (3, n, n, n)} | ({"Q": (6, n, n, n)} if q0 is not None else {})
+        elif kind == "midplane":
+            fields = {"u_mid": (3, n, n)} | ({"Q_mid": (6, n, n)} if q0 is not None else {})
+        diags = list(DIAGNOSTICS_ALWAYS) + (list(DIAGNOSTICS_FIBER) if fiber is not None else []) \
+            + (list(DIAGNOSTICS_SUSPENSION) if q0 is not None else [])
+        state = {}
+        if q0 is not None:
+            state["q"] = (q0.shape, "f8")
+        if fiber is not None:
+            state["fiber"] = (fiber.shape, "f8")
+        if tracers is not None:
+            state["tracers"] = (tracers.shape, "f8")
+        return {"fiber": 0 if fiber is None else fiber.shape[0], "tracers": 0 if tracers is None else tracers.shape[0],
+                "fields": fields, "diagnostics": diags, "timings": list(PHASES), "state": state}
+
+    def build(self) -> "Simulation":
+        """Initial state, stepper (sphere matrices formed or loaded) and run file."""
+        from . import _engine
+        from .closure import engine_closure
+
+        q0, fiber, tracers = self._initial_state()
+        layout = self._layout(q0, fiber, tracers)
+        self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__, resume=self.resume)
+        step0, time0 = 0, 0.0
+        if self.resume:
+            ck = self.writer.checkpoint
+            st = ck["state"]
+            q0, fiber, tracers = st.get("q", q0), st.get("fiber", fiber), st.get("tracers", tracers)
+            step0, time0 = ck["step"], ck["time"]
+        d = self.scene.domain
+        closure = engine_closure() if q0 is not None else None
+        try:
+            self.stepper = _engine.Stepper(d.n, d.length, self._config(), q0, fiber, tracers, closure)
+        except BaseException:
+            self.writer.close()
+            raise
+        self.stepper.set_state(step0, time0)
+        self.inside = None
+        if d.kind == "sphere":
+            x = (np.arange(d.n) + 0.5) * d.h - d.length / 2
+            X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+            self.inside = X**2 + Y**2 + Z**2 < d.radius**2
+        if not self.resume:
+            self.write_frame()
+            self.write_checkpoint()
+        self._last_wall = _time.perf_counter()
+        self._last_step = self.step
+        return self
+
+    # ---- state ------------------------------------------------------------------------------
+    @property
+    def step(self) -> int:
+        return self.stepper.step
+
+    @property
+    def time(self) -> float:
+        return self.stepper.time
+
+    def state(self) -> dict:
+        out = {}
+        for name, getter in (("q", self.stepper.q), ("fiber", self.stepper.fiber), ("tracers", self.stepper.tracers)):
+            v = getter()
+            if v is not None:
+                out[name] = v
+        return out
+
+    def write_frame(self):
+        st = self.stepper
+        data = {}
+        fiber, tracers, q = st.fiber(), st.tracers(), st.q()
+        if fiber is not None:
+            data["fiber/X"] = fiber
+        if tracers is not None:
+            data["tracers/X"] = tracers
+        kind = self.scene.output.fields
+        if kind != "none":
+            u = st.velocity()
+            if kind == "full":
+                data["fields/u"] = u
+                if q is not None:
+                    data["fields/Q"] = q
+            else:
+                data["fields/u_mid"] = midplane(face_to_centre(u))
+                if q is not None:
+                    data["fields/Q_mid"] = midplane(q)
+        diag = st.diagnostics()
+        timings = diag.pop("timings")
+        now = _time.perf_counter()
+        steps = self.step - getattr(self, "_last_step", self.step)
+        diag["seconds_per_step"] = (now - self._last_wall) / steps if self._last_wall and steps else math.nan
+        self._last_wall, self._last_step = now, self.step
+        if q is not None:
+            diag["order_mean"], diag["order_max"] = suspension_order(q, self.inside)
+        for name in self.writer.layout["diagnostics"]:
+            data[f"diagnostics/{name}"] = float(diag.get(name, math.nan))
+        for name in PHASES:
+            data[f"timings/{name}"] = float(timings.get(name, 0.0))
+        self.writer.write_frame(self.step, self.time, data)
+        from .xdmf import write_xdmf
+
+        lay = self.writer.layout
+        write_xdmf(self.path, self.scene, self.writer.f["frames/time"][...], lay["fiber"], lay["tracers"])
+
+    def write_checkpoint(self):
+        self.writer.write_checkpoint(self.step, self.time, self.state())
+
+    # ---- running ----------------------------------------------------------------------------
+    def run(self) -> Path:
+        """Advance to the scene's end; returns the run file's path.
+
+        Ctrl-C writes a checkpoint and closes the file before re-raising; a numerical blow-up
+        closes the file with every good frame kept and raises :class:`NumericalError`."""
+        if self.stepper is None:
+            self.build()
+        last = self.total_steps
+        try:
+            for h in self.handlers:
+                if isinstance(h, Progress):
+                    h(self)
+            while self.step < last:
+                nxt = min([last] + [(self.step // h.every + 1) * h.every for h in self.handlers])
+                self.stepper.run(nxt - self.step)
+                for h in self.handlers:
+                    if h.due(self.step, last):
+                        h(self)
+        except KeyboardInterrupt:
+            self.write_checkpoint()
+            self.close()
+            raise
+        finally:
+            self.close()
+        return self.path
+
+    def close(self):
+        if self.writer is not None:
+            self.writer.close()
