@@ -340,14 +340,15 @@ class Simulation:
         self.writer.write_checkpoint(self.step, self.time, self.state())
 
     # ---- running ----------------------------------------------------------------------------
-    def run(self) -> Path:
-        """Advance to the scene's end; returns the run file's path.
+    def run(self, until: int | None = None) -> Path:
+        """Advance to the scene's end (or to step ``until``, then stop as an interrupted run
+        would); returns the run file's path. The file is closed on return.
 
         Ctrl-C writes a checkpoint and closes the file before re-raising; a numerical blow-up
         closes the file with every good frame kept and raises :class:`NumericalError`."""
         if self.stepper is None:
             self.build()
-        last = self.total_steps
+        last = self.total_steps if until is None else min(until, self.total_steps)
         try:
             for h in self.handlers:
                 if isinstance(h, Progress):
@@ -356,7 +357,7 @@ class Simulation:
                 nxt = min([last] + [(self.step // h.every + 1) * h.every for h in self.handlers])
                 self.stepper.run(nxt - self.step)
                 for h in self.handlers:
-                    if h.due(self.step, last):
+                    if h.due(self.step, self.total_steps):
                         h(self)
         except KeyboardInterrupt:
             self.write_checkpoint()

@@ -91,9 +91,9 @@ impl Fiber {
         })
     }
 
-    /// Step 1 of DESIGN.md 2.5: locate the points, interpolate Q at the segment midpoints,
-    /// compute the forces `F^n` and spread them into `force` (added).
-    pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
+    /// Locate the points, interpolate Q at the segment midpoints and compute the forces `F^n`
+    /// and the energy of the current state (kept for [`Fiber::energy`]).
+    pub fn evaluate(&mut self, q: Option<&[f64]>) -> Result<(), EngineError> {
         self.mover.locate()?;
         segment_midpoints(&self.mover.x, &mut self.mids).map_err(ib_err)?;
         self.centres.set_points(&self.mids).map_err(ib_err)?;
@@ -111,6 +111,12 @@ impl Fiber {
                 ib_err(e)
             }
         })?;
+        Ok(())
+    }
+
+    /// Step 1 of DESIGN.md 2.5: [`Fiber::evaluate`], then spread the forces into `force` (added).
+    pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
+        self.evaluate(q)?;
         self.mover.spreader().spread_add(&self.forces, 3, None, force).map_err(ib_err)
     }
 

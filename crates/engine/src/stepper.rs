@@ -72,7 +72,17 @@ impl Stepper {
             return Err(EngineError::Invalid("a scene with a fiber or an active suspension needs a flow solver".into()));
         }
         let size = grid.size();
-        Ok(Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0 })
+        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0 };
+        st.refresh()?;
+        Ok(st)
+    }
+
+    /// Recompute what diagnostics report about the current state (the fiber's energy).
+    pub fn refresh(&mut self) -> Result<(), EngineError> {
+        if let Some(f) = self.fiber.as_mut() {
+            f.evaluate(self.suspension.as_ref().map(|s| s.q.as_slice()))?;
+        }
+        Ok(())
     }
 
     pub fn grid(&self) -> &Grid {
@@ -134,7 +144,7 @@ impl Stepper {
         }
         self.step = step;
         self.time = time;
-        Ok(())
+        self.refresh()
     }
 
     /// Advance `steps` steps; stops at the first non-finite field, naming it.

@@ -281,10 +281,11 @@ impl PyStepper {
             .map_err(crate::errors::to_pyerr)
     }
 
-    /// Per-frame diagnostics: fiber energy parts and stretch, max |u|, closure projections and
-    /// seconds per phase since the last call (both reset).
+    /// Per-frame diagnostics: fiber energy parts and stretch of the current state, max |u| of
+    /// the last step, closure projections and seconds per phase since the last call (reset).
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let mut st = self.inner.lock().unwrap();
+        st.refresh().map_err(crate::errors::to_pyerr)?;
         let d = PyDict::new(py);
         if let Some(f) = st.fiber() {
             let e = f.energy();

@@ -1,0 +1,207 @@
+"""The simulator end to end: built-in scenes, linear growth, relaxation, resume, crashes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import activefiber
+from activefiber import NumericalError, Scene, Simulation, open_run
+from activefiber.scene import builtin_names
+
+SPHERE_TINY = {"n": 16, "length": 4.0}
+
+
+def tiny(name, tmp_path, steps=6, **sections):
+    """A built-in scene shrunk to run in seconds."""
+    data = Scene.builtin(name).to_dict()
+    if data["domain"]["kind"] == "sphere":
+        data["domain"].update(SPHERE_TINY)
+    else:
+        data["domain"]["n"] = 16
+    data["time"].update(steps=steps, t_end=0.0)
+    data["fiber"]["relax_steps"] = min(data["fiber"]["relax_steps"], 50)
+    data["tracers"]["count"] = min(data["tracers"]["count"], 50)
+    data["output"].update(path=str(tmp_path / f"{name}.h5"), every=2, checkpoint_every=4)
+    for section, values in sections.items():
+        data[section].update(values)
+    return Scene.from_dict(data, name=name)
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_tiny_version_of_every_builtin_scene_runs_end_to_end(name, tmp_path):
+    scene = tiny(name, tmp_path)
+    path = Simulation(scene, cache_dir=tmp_path / "cache").run()
+    with open_run(path) as run:
+        assert run.frames == 4  # initial + every 2 steps of 6
+        np.testing.assert_array_equal(run.steps, [0, 2, 4, 6])
+        assert np.all(np.isfinite(run.diagnostic("max_u")))
+        if scene.fiber.enabled:
+            assert run.fiber.shape[0] == 4 and np.all(np.isfinite(run.fiber))
+        if scene.suspension.enabled:
+            assert np.all(np.isfinite(run.diagnostic("order_mean")))
+    assert path.with_suffix(".xdmf").exists()
+
+
+def periodic_mode_rate(sigma_a, tmp_path, D_R=1e-3, D_T=5e-3, dt=0.02, steps=150):
+    """Growth rate of max|u| for a periodic suspension perturbed by one shear mode."""
+    n = 16
+    scene = Scene.from_dict({
+        "domain": {"kind": "periodic", "n": n, "length": 2 * np.pi},
+        "suspension": {"sigma_a": sigma_a, "D_R": D_R, "D_T": D_T, "perturbation": 0.0},
+        "fiber": {"enabled": False},
+        "time": {"dt": dt, "steps": steps},
+        "output": {"path": str(tmp_path / f"mode{sigma_a}.h5"), "every": steps, "fields": "none"},
+    })
+    sim = Simulation(scene, cache_dir=False).build()
+    h = scene.domain.h
+    x = (np.arange(n) + 0.5) * h - np.pi
+    q = sim.stepper.q()
+    q[1] += 1e-6 * np.cos(x)[:, None, None]  # Q_xy = ε cos x: the shear mode
+    sim.stepper.set_state(0, 0.0, np.ascontiguousarray(q))
+    amp0 = np.sum(sim.stepper.q()[1] * np.cos(x)[:, None, None])
+    sim.stepper.run(steps)
+    amp1 = np.sum(sim.stepper.q()[1] * np.cos(x)[:, None, None])
+    sim.close()
+    k2 = 4 * np.sin(h / 2) ** 2 / h**2
+    return np.log(amp1 / amp0) / (steps * dt), -sigma_a / 5 - 6 * D_R - D_T * k2
+
+
+def test_periodic_extensile_suspension_grows_at_the_linear_rate(tmp_path):
+    rate, theory = periodic_mode_rate(-1.0, tmp_path)
+    assert theory > 0.18
+    assert abs(rate - theory) < 0.05 * theory
+
+
+def test_periodic_contractile_suspension_decays(tmp_path):
+    rate, theory = periodic_mode_rate(1.0, tmp_path)
+    assert rate < 0 and abs(rate - theory) < 0.05 * abs(theory)
+
+
+def test_passive_fiber_in_passive_fluid_loses_energy_monotonically(tmp_path):
+    scene = tiny("passive-relaxation", tmp_path, steps=40, output={"every": 4})
+    path = Simulation(scene, cache_dir=tmp_path / "cache").run()
+    with open_run(path) as run:
+        e = run.diagnostic("fiber_energy")
+    assert len(e) == 11
+    assert np.all(np.diff(e) <= 1e-15 * abs(e[0]))
+    assert e[-1] < e[0]
+
+
+def test_tracers_in_a_quiescent_suspension_do_not_move(tmp_path):
+    # isotropic anchoring (nu = 1/3) and no perturbation: Q = I/3 everywhere, no active flow
+    scene = tiny("tracers", tmp_path, steps=6, suspension={"nu": 1.0 / 3.0, "perturbation": 0.0})
+    path = Simulation(scene, cache_dir=tmp_path / "cache").run()
+    with open_run(path) as run:
+        X = run.tracers
+        assert np.abs(X[-1] - X[0]).max() < 1e-12
+        assert run.diagnostic("max_u").max() < 1e-12
+
+
+def coupled_final_state(tmp_path, dt, t_end):
+    scene = Scene.from_dict({
+        "domain": {"kind": "periodic", "n": 16, "length": 2.0},
+        "suspension": {"beta": 0.5, "perturbation": 0.05, "D_T": 1e-3},
+        "fiber": {"length": 1.0, "E": 1e-3, "K": 1.0, "relax_steps": 20, "ds_over_h": 1.0},
+        "time": {"dt": dt, "t_end": t_end},
+        "output": {"path": str(tmp_path / f"conv{dt}.h5"), "every": 1000, "fields": "none"},
+    })
+    sim = Simulation(scene, cache_dir=False)
+    sim.run()
+    with open_run(sim.path) as run:
+        return run.fiber[-1], run.diagnostic("order_mean")[-1]
+
+
+def test_coupled_step_is_first_order_in_dt(tmp_path):
+    t_end = 0.8
+    states = [coupled_final_state(tmp_path, dt, t_end) for dt in (0.04, 0.02, 0.01)]
+    e1 = np.abs(states[0][0] - states[1][0]).max()
+    e2 = np.abs(states[1][0] - states[2][0]).max()
+    order = np.log2(e1 / e2)
+    assert 0.8 < order < 1.25, (e1, e2, order)
+
+
+def test_resume_equals_an_uninterrupted_run(tmp_path):
+    def scene(path, steps):
+        s = tiny("quickstart", tmp_path, steps=steps)
+        d = s.to_dict()
+        d["output"].update(path=str(path), checkpoint_every=4)
+        return Scene.from_dict(d)
+
+    full = Simulation(scene(tmp_path / "full.h5", 8), cache_dir=tmp_path / "cache").run()
+    # the same scene stopped after 4 steps (its checkpoint), then resumed to 8
+    half = tmp_path / "half.h5"
+    Simulation(scene(half, 8), cache_dir=tmp_path / "cache").run(until=5)
+    with open_run(half) as b:
+        assert b.frames == 3  # steps 0, 2, 4; step 5 is past the checkpoint at 4
+    Simulation(scene(half, 8), resume=True, cache_dir=tmp_path / "cache").run()
+    with open_run(full) as a, open_run(half) as b:
+        np.testing.assert_array_equal(a.steps, b.steps)
+        np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
+        np.testing.assert_array_equal(a.field("Q_mid")[-1], b.field("Q_mid")[-1])
+
+
+def test_killed_run_is_readable_and_resumable(tmp_path):
+    s = tiny("periodic-suspension", tmp_path, steps=400, output={"every": 1, "checkpoint_every": 3})
+    toml = tmp_path / "s.toml"
+    toml.write_text(s.to_toml())
+    out = tmp_path / "killed.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    frames = 0
+    while time.time() < deadline and frames < 8:
+        time.sleep(0.2)
+        if out.exists():
+            try:
+                with open_run(out) as run:
+                    frames = run.frames
+            except OSError:
+                pass
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert frames >= 8
+    with open_run(out) as run:
+        kept = run.frames
+        assert kept >= 8 and np.all(run.steps == np.arange(kept))
+    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "--resume", "-q"],
+                        capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    with open_run(out) as run:
+        assert run.frames == 401 and run.steps[-1] == 400
+
+
+def test_existing_output_is_refused_without_overwrite(tmp_path):
+    out = tmp_path / "x.h5"
+    out.write_bytes(b"keep me")
+    s = tiny("periodic-suspension", tmp_path)
+    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", "periodic-suspension", "-o", str(out)],
+                        capture_output=True, text=True)
+    assert rc.returncode == 2 and "--overwrite" in rc.stderr
+    assert out.read_bytes() == b"keep me"
+    assert s.domain.n == 16
+
+
+def test_blow_up_stops_with_step_and_field_and_keeps_frames(tmp_path):
+    # far beyond the fiber's explicit stability limit: the fiber explodes
+    scene = tiny("passive-relaxation", tmp_path, steps=400,
+                 time={"dt": 50.0, "allow_unstable_dt": True}, output={"every": 1})
+    sim = Simulation(scene, cache_dir=tmp_path / "cache")
+    with pytest.raises(NumericalError, match="step .*fiber|fiber.*step"):
+        sim.run()
+    with open_run(sim.path) as run:
+        assert run.frames >= 1 and np.all(np.isfinite(run.fiber))
+
+
+def test_version_and_scene_are_stored(tmp_path):
+    scene = tiny("periodic-suspension", tmp_path)
+    path = Simulation(scene, cache_dir=False).run()
+    with open_run(path) as run:
+        assert run.code_version == activefiber.__version__
+        assert run.scene == scene
+        assert run.format_version == 1
+    assert os.path.getsize(path) > 0
