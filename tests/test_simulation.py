@@ -205,3 +205,26 @@ def test_version_and_scene_are_stored(tmp_path):
         assert run.scene == scene
         assert run.format_version == 1
     assert os.path.getsize(path) > 0
+
+
+def test_engine_step_matches_the_numpy_reference_step():
+    from activefiber.closure.table import Table
+    from activefiber.grid import PeriodicGrid
+    from activefiber.reference import numpy_step
+
+    from activefiber import _engine
+    from activefiber.closure import engine_closure
+    from activefiber.simulation import isotropic_q
+
+    grid = PeriodicGrid(16, 2 * np.pi)
+    q = isotropic_q(16, 0.08, 3, grid)
+    cfg = {"dt": 0.05, "domain": "periodic", "kernel": "bkp6", "sigma_a": -1.0, "D_T": 1e-2, "D_R": 1e-3,
+           "beta": 0.0, "tangent_field": "vector"}
+    st = _engine.Stepper(16, 2 * np.pi, cfg, q, None, None, engine_closure())
+    table = Table.load()
+    ref = q
+    for _ in range(3):
+        ref = numpy_step(ref, grid.h, 0.05, -1.0, 1e-2, 1e-3, table, grid)
+    st.run(3)
+    assert np.abs(ref - q).max() > 1e-4  # the state really changed
+    assert np.abs(st.q() - ref).max() < 1e-13

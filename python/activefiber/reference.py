@@ -1,0 +1,78 @@
+"""A straightforward NumPy implementation of the periodic suspension step.
+
+The same discretization as the engine (MAC grid, DESIGN.md 2.5) written array-at-a-time with
+``numpy.roll``: the independent check of the engine's step in the tests and the baseline of
+``benchmarks/step.py``. Not for production: it allocates freely and runs on one core.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def numpy_step(q, h, dt, sigma_a, d_t, d_r, table, grid):
+    """One step of the periodic suspension without fiber.
+
+    Parameters
+    ----------
+    q : ndarray, shape (6, n, n, n)
+        Q at the cell centres (components xx, xy, xz, yy, yz, zz).
+    h, dt, sigma_a, d_t, d_r : float
+        Grid spacing, time step, sign of the dipole strength, diffusivities.
+    table : activefiber.closure.table.Table
+        The Bingham closure table (evaluated in NumPy).
+    grid : activefiber.grid.PeriodicGrid
+        For the FFT Stokes and screened Poisson solves.
+
+    Returns
+    -------
+    ndarray, shape (6, n, n, n)
+        Q after one step.
+    """
+    n = q.shape[-1]
+
+    def sh(f, axis, s):
+        return np.roll(f, -s, axis=axis)
+
+    idx = {p: c for c, p in enumerate(SYM)}
+    qc = lambda a, b: q[idx[(min(a, b), max(a, b))]]  # noqa: E731
+    f = np.zeros((3, n, n, n))
+    for a in range(3):
+        for b in range(3):
+            qab = qc(a, b)
+            if a == b:
+                f[a] += (qab - sh(qab, a, -1)) / h
+            else:
+                avg = qab + sh(qab, a, -1)
+                f[a] += (sh(avg, b, 1) - sh(avg, b, -1)) / (4 * h)
+    u, _ = grid.solve_stokes(np.ascontiguousarray(sigma_a * f))
+    g = np.empty((3, 3, n, n, n))
+    for a in range(3):
+        for b in range(3):
+            if a == b:
+                g[a, b] = (sh(u[a], a, 1) - u[a]) / h
+            else:
+                g[a, b] = (sh(u[a], b, 1) - sh(u[a], b, -1) + sh(sh(u[a], a, 1), b, 1) - sh(sh(u[a], a, 1), b, -1)) / (4 * h)
+    full = np.empty((n, n, n, 3, 3))
+    for (a, b), c in idx.items():
+        full[..., a, b] = full[..., b, a] = q[c]
+    E = 0.5 * (g + g.transpose(1, 0, 2, 3, 4))
+    mu, V = np.linalg.eigh(full)
+    mu = mu[..., ::-1]
+    V = V[..., ::-1]
+    S = table.moments(mu[..., 0].ravel(), mu[..., 1].ravel(), mu[..., 2].ravel()).reshape(n, n, n, 3, 3)
+    Et = np.einsum("...ia,ij...,...jb->...ab", V, E, V)
+    # (S:E)' in the eigenframe: diagonal a: Σ_b S_aabb E'_bb; off-diagonal 2 S_aabb E'_ab
+    SE = np.einsum("...ab,...bb->...a", S, Et)
+    SEt = 2 * S * Et
+    SEt[..., [0, 1, 2], [0, 1, 2]] = SE
+    SEx = np.einsum("...ia,...ab,...jb->...ij", V, SEt, V)
+    H = np.empty_like(q)
+    for (a, b), c in idx.items():
+        adv = sum(0.5 * (u[d] + sh(u[d], d, 1)) * (sh(q[c], d, 1) - sh(q[c], d, -1)) / (2 * h) for d in range(3))
+        gq = sum(g[a, k] * qc(k, b) + qc(a, k) * g[b, k] for k in range(3))
+        iso = 1 / 3 if a == b else 0.0
+        H[c] = q[c] + dt * (-adv + gq - 2 * SEx[..., a, b] - 6 * d_r * (q[c] - iso))
+    return grid.solve_helmholtz(np.ascontiguousarray(H), d_t * dt)
