@@ -228,3 +228,39 @@ def test_engine_step_matches_the_numpy_reference_step():
     st.run(3)
     assert np.abs(ref - q).max() > 1e-4  # the state really changed
     assert np.abs(st.q() - ref).max() < 1e-13
+
+
+def test_ctrl_c_writes_a_checkpoint_and_the_run_resumes(tmp_path):
+    s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": 5, "checkpoint_every": 100000})
+    toml = tmp_path / "s.toml"
+    toml.write_text(s.to_toml())
+    out = tmp_path / "int.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    frames = 0
+    while time.time() < deadline and frames < 3:
+        time.sleep(0.2)
+        if out.exists():
+            try:
+                with open_run(out) as run:
+                    frames = run.frames
+            except OSError:
+                pass
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    import h5py
+
+    with open_run(out) as run:
+        last_frame_step = int(run.steps[-1])
+    with h5py.File(out, "r") as f:
+        meta = f["checkpoint/meta"][...]
+    newest = meta[np.argmax(meta[:, 1])]
+    assert newest[0] == 1 and newest[1] >= last_frame_step > 0  # checkpoint at the interruption
+    resumed_from = int(newest[1])
+    Simulation(Scene.from_toml(toml), output=out, resume=True, cache_dir=False).run(until=resumed_from + 10)
+    with open_run(out) as run:
+        assert run.steps[-1] == (resumed_from + 10) // 5 * 5
+        assert np.all(np.diff(run.steps) > 0)
