@@ -146,7 +146,7 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_killed_run_is_readable_and_resumable(tmp_path):
-    s = tiny("periodic-suspension", tmp_path, steps=400, output={"every": 1, "checkpoint_every": 3})
+    s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": 1, "checkpoint_every": 3})
     toml = tmp_path / "s.toml"
     toml.write_text(s.to_toml())
     out = tmp_path / "killed.h5"
@@ -155,7 +155,7 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
     deadline = time.time() + 120
     frames = 0
     while time.time() < deadline and frames < 8:
-        time.sleep(0.2)
+        time.sleep(0.1)
         if out.exists():
             try:
                 with open_run(out) as run:
@@ -164,15 +164,14 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
                 pass
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert frames >= 8
+    assert proc.returncode == -signal.SIGKILL
     with open_run(out) as run:
         kept = run.frames
         assert kept >= 8 and np.all(run.steps == np.arange(kept))
-    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "--resume", "-q"],
-                        capture_output=True, text=True)
-    assert rc.returncode == 0, rc.stderr
+    sim = Simulation(Scene.from_toml(toml), output=out, resume=True, cache_dir=False)
+    sim.run(until=kept + 5)
     with open_run(out) as run:
-        assert run.frames == 401 and run.steps[-1] == 400
+        assert run.steps[-1] == kept + 5 and np.all(run.steps == np.arange(run.frames))
 
 
 def test_existing_output_is_refused_without_overwrite(tmp_path):

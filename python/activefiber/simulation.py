@@ -98,7 +98,7 @@ class Handler:
 
 @dataclass
 class FrameWriter(Handler):
-    """Appends one frame (positions, fields, diagnostics, timings) and refreshes the XDMF."""
+    """Appends one frame (positions, fields, diagnostics, timings)."""
 
     def __call__(self, sim):
         sim.write_frame()
@@ -331,6 +331,10 @@ class Simulation:
         for name in PHASES:
             data[f"timings/{name}"] = float(timings.get(name, 0.0))
         self.writer.write_frame(self.step, self.time, data)
+
+    def write_xdmf(self):
+        """Refresh the XDMF sidecar (at checkpoints and when the file closes: rewriting it every
+        frame would cost time quadratic in the number of frames)."""
         from .xdmf import write_xdmf
 
         lay = self.writer.layout
@@ -338,6 +342,7 @@ class Simulation:
 
     def write_checkpoint(self):
         self.writer.write_checkpoint(self.step, self.time, self.state())
+        self.write_xdmf()
 
     # ---- running ----------------------------------------------------------------------------
     def run(self, until: int | None = None) -> Path:
@@ -368,5 +373,6 @@ class Simulation:
         return self.path
 
     def close(self):
-        if self.writer is not None:
+        if self.writer is not None and self.writer.f.id.valid:
+            self.write_xdmf()
             self.writer.close()
