@@ -145,6 +145,21 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
         np.testing.assert_array_equal(a.field("Q_mid")[-1], b.field("Q_mid")[-1])
 
 
+def wait_for_frames(path, count, timeout=120.0):
+    """Poll a run file being written by another process until it holds ``count`` frames."""
+    deadline = time.time() + timeout
+    frames = 0
+    while time.time() < deadline and frames < count:
+        time.sleep(0.1)
+        if path.exists():
+            try:
+                with open_run(path) as run:
+                    frames = run.frames
+            except OSError:
+                pass
+    return frames
+
+
 def test_killed_run_is_readable_and_resumable(tmp_path):
     s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": 1, "checkpoint_every": 3})
     toml = tmp_path / "s.toml"
@@ -152,16 +167,7 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
     out = tmp_path / "killed.h5"
     proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
                             stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    frames = 0
-    while time.time() < deadline and frames < 8:
-        time.sleep(0.1)
-        if out.exists():
-            try:
-                with open_run(out) as run:
-                    frames = run.frames
-            except OSError:
-                pass
+    frames = wait_for_frames(out, 8)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
@@ -236,16 +242,7 @@ def test_ctrl_c_writes_a_checkpoint_and_the_run_resumes(tmp_path):
     out = tmp_path / "int.h5"
     proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    frames = 0
-    while time.time() < deadline and frames < 3:
-        time.sleep(0.2)
-        if out.exists():
-            try:
-                with open_run(out) as run:
-                    frames = run.frames
-            except OSError:
-                pass
+    wait_for_frames(out, 3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -1,23 +1,13 @@
 //! The fiber and tracers in the coupled step, periodic box.
 
-use activefiber_engine::{Closure, Fiber, Flow, Mover, QSolver, Stepper, Suspension, SuspensionParams, TangentField};
+mod common;
+
+use common::IsotropicClosure;
+use activefiber_engine::{Fiber, Flow, Mover, QSolver, Stepper, Suspension, SuspensionParams, TangentField};
 use activefiber_fiber::FiberParams;
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
 use activefiber_ib::kernel;
 
-struct IsotropicClosure;
-impl Closure for IsotropicClosure {
-    fn contract(&self, _q: &[f64], a: &[f64], out: &mut [f64]) -> usize {
-        let size = a.len() / 6;
-        for p in 0..size {
-            let tr = a[p] + a[3 * size + p] + a[5 * size + p];
-            for c in 0..6 {
-                out[c * size + p] = (matches!(c, 0 | 3 | 5) as u8 as f64 * tr + 2.0 * a[c * size + p]) / 15.0;
-            }
-        }
-        0
-    }
-}
 
 /// A bent planar fiber (an arc of a circle) of `m` segments of length `ds`.
 fn arc(m: usize, ds: f64, radius: f64) -> Vec<f64> {

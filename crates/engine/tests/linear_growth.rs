@@ -11,25 +11,12 @@
 //! `(1 + dt a) / (1 + dt D_T k_h²)` with `a = -σ_a cos²(kh/2)/5 - 6 D_R`: the tests check the
 //! stepper against that exactly, and against the continuum rate within the stated errors.
 
-use activefiber_engine::{Closure, Flow, QSolver, Stepper, Suspension, SuspensionParams};
+mod common;
+
+use common::IsotropicClosure;
+use activefiber_engine::{Flow, QSolver, Stepper, Suspension, SuspensionParams};
 use activefiber_grid::{Grid, HelmholtzSolver, NodeKind, StokesSolver};
 
-struct IsotropicClosure;
-
-impl Closure for IsotropicClosure {
-    fn contract(&self, _q: &[f64], a: &[f64], out: &mut [f64]) -> usize {
-        // S_iso:A = (tr A I + 2 A) / 15
-        let size = a.len() / 6;
-        for p in 0..size {
-            let tr = a[p] + a[3 * size + p] + a[5 * size + p];
-            for c in 0..6 {
-                let diag = matches!(c, 0 | 3 | 5) as u8 as f64;
-                out[c * size + p] = (diag * tr + 2.0 * a[c * size + p]) / 15.0;
-            }
-        }
-        0
-    }
-}
 
 struct Rates {
     measured: f64,
