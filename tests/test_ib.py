@@ -89,6 +89,20 @@ def test_spread_interp_adjoint(kind, kernel):
         assert abs(lhs - rhs) < 1e-13 * abs(rhs)
 
 
+@pytest.mark.parametrize("kernel", ["bkp6", "peskin4"])
+def test_spread_matches_direct_sum_over_periodic_images(kernel):
+    g = PeriodicGrid(16, 1.0)
+    rng = np.random.default_rng(8)
+    points, F = rng.uniform(-0.7, 0.7, (5, 3)), rng.standard_normal((5, 3))
+    phi = ib.kernel(kernel)
+    got = g.spread(points, F, "faces", kernel)
+    for d, kind in enumerate(("face_x", "face_y", "face_z")):
+        x = g.nodes(kind)[..., None, :]
+        r = (x - points + g.length / 2) % g.length - g.length / 2  # nearest image
+        delta = np.prod(phi(r / g.h), axis=-1) / g.h**3
+        assert np.abs(got[d] - delta @ F[:, d]).max() < 1e-12 * np.abs(got[d]).max()
+
+
 def test_spread_conserves_total_and_first_moment():
     g = PeriodicGrid(32, 2.0)
     rng = np.random.default_rng(3)

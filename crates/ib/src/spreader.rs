@@ -208,12 +208,10 @@ impl Spreader {
                 for (set, off) in offsets.iter().enumerate() {
                     for a in 0..3 {
                         let u = (x[a] + half) * inv_h - off[a];
-                        let mut base = u.floor();
-                        let mut t = u - base;
-                        if t >= 1.0 {
-                            t -= 1.0;
-                            base += 1.0;
-                        }
+                        let base = u.floor();
+                        // u - floor(u) rounds to 1 for u just below an integer; staying in
+                        // this cell keeps the node range the tiling assumes (φ is continuous).
+                        let t = (u - base).min(1.0 - f64::EPSILON);
                         let slot = set * 3 + a;
                         kernel.weights(t, &mut w[slot * p..(slot + 1) * p]);
                         first[slot] = (base as i64 - (s as i64 - 1)).rem_euclid(n as i64) as u32;

@@ -24,9 +24,13 @@ const PLACEMENTS: [Placement; 5] = [
 #[test]
 fn spread_interp_adjoint_on_every_placement() {
     let grid = Grid::new(16, 1.3).unwrap();
-    let m = 40;
-    // Points reach well outside the box, so the wrap is exercised too.
-    let points: Vec<f64> = lcg(1, 3 * m).iter().map(|v| 3.0 * v).collect();
+    // Points reach well outside the box, so the wrap is exercised too, plus points on and a
+    // rounding error away from the box faces and from cell faces.
+    let mut points: Vec<f64> = lcg(1, 3 * 36).iter().map(|v| 3.0 * v).collect();
+    let (half, h) = (0.65, 1.3 / 16.0);
+    points.extend([-half, -half - 1e-17, half - 1e-17, half, 3.0 * h - 1e-17, -2.0 * h]);
+    points.extend([-half + 1e-17, 5.0 * h, 5.5 * h - 1e-17, -half - 2e-16, h * 1e-16, 0.0]);
+    let m = points.len() / 3;
     for k in KERNELS {
         for placement in PLACEMENTS {
             let c = 3;
