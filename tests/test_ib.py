@@ -31,6 +31,7 @@ def test_kernel_sums_moments_and_sum_of_squares_at_random_shifts(name):
     assert np.abs((w**2).sum(axis=1) - SUM_OF_SQUARES[name]).max() < 1e-14
     assert w.min() >= -1e-16
     assert k(np.array([k.support, -k.support, 10.0])).tolist() == [0.0, 0.0, 0.0]
+    assert k(0.25) == k(-0.25) == k(np.array([[0.25]]))[0, 0]
 
 
 def test_bkp6_second_moment_is_k_and_third_moment_vanishes():

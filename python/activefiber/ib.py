@@ -53,9 +53,9 @@ class Kernel:
         return self.width / 2
 
     def __call__(self, r):
-        r = np.ascontiguousarray(r, dtype=np.float64)
-        out = _engine.kernel_phi(self.name, r)
-        return float(out) if out.ndim == 0 else out
+        r = np.asarray(r, dtype=np.float64)
+        out = _engine.kernel_phi(self.name, np.ascontiguousarray(r.reshape(-1))).reshape(r.shape)
+        return float(out) if r.ndim == 0 else out
 
     def __repr__(self) -> str:
         return f"Kernel({self.name!r}, width={self.width})"

@@ -63,6 +63,7 @@ impl FieldPtr {
 ///
 /// Build once, call [`Spreader::set_points`] whenever the points move (buffers are reused), then
 /// [`Spreader::spread`] / [`Spreader::interpolate`] as often as needed.
+#[derive(Clone)]
 pub struct Spreader {
     grid: Grid,
     kernel: &'static dyn Kernel,
