@@ -110,12 +110,18 @@ def throughput(sizes, n=64):
         values = rng.standard_normal((m, 3))
         field = rng.standard_normal((3, n, n, n))
         sp = ib.Spreader(grid, kind, "bkp6", points)
-        res = {}
-        for threads in (1, 2):
-            activefiber.set_num_threads(threads)
-            res[threads] = (best_time(lambda: sp.set_points(points)),
-                            best_time(lambda: sp.spread(values)),
-                            best_time(lambda: sp.interpolate(field)))
+        # Interleave 1- and 2-thread calls and keep the best of each, so both see the same load.
+        calls = (lambda: sp.set_points(points), lambda: sp.spread(values), lambda: sp.interpolate(field))
+        best = {1: [np.inf] * 3, 2: [np.inf] * 3}
+        t_end = time.perf_counter() + (4.0 if m <= 100_000 else 8.0)
+        rounds = 0
+        while rounds < 3 or (time.perf_counter() < t_end and rounds < 200):
+            for threads in (1, 2):
+                activefiber.set_num_threads(threads)
+                for j, f in enumerate(calls):
+                    best[threads][j] = min(best[threads][j], best_time(f, budget=0.0))
+            rounds += 1
+        res = {t: tuple(v) for t, v in best.items()}
         if kind == "center":
             budget = 0.0 if m >= 1_000_000 else 0.3  # one call at 10⁶ points
             t_np_s = best_time(lambda: numpy_spread(grid, points, values), budget)
