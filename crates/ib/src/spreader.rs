@@ -176,7 +176,7 @@ impl Spreader {
         let (tile_of, tiles) = (&self.tile_of, self.tiles);
         self.tile_key.resize(m, 0);
         self.tile_key.par_iter_mut().zip(points.par_chunks(3)).for_each(|(key, x)| {
-            let cell = |a: usize| (((x[a] + half) * inv_h).floor() as i64).rem_euclid(n as i64) as usize;
+            let cell = |a: usize| wrap(((x[a] + half) * inv_h).floor() as i64, n);
             *key = (tile_of[cell(0)] * tiles as u32 + tile_of[cell(1)]) * n as u32 + cell(2) as u32;
         });
         // 2. Stable counting sort by bucket: `members[pos]` is the point at sorted position `pos`;
@@ -215,7 +215,7 @@ impl Spreader {
                         let t = (u - base).min(1.0 - f64::EPSILON);
                         let slot = set * 3 + a;
                         kernel.weights(t, &mut w[slot * p..(slot + 1) * p]);
-                        first[slot] = (base as i64 - (s as i64 - 1)).rem_euclid(n as i64) as u32;
+                        first[slot] = wrap(base as i64 - (s as i64 - 1), n) as u32;
                     }
                 }
             });
@@ -347,6 +347,14 @@ impl Spreader {
             }
         }
     }
+}
+
+/// `i mod n` in `0..n`, without a division for indices already within one period of the box.
+#[inline(always)]
+fn wrap(i: i64, n: usize) -> usize {
+    let n = n as i64;
+    let j = if i < 0 { i + n } else if i >= n { i - n } else { i };
+    (if (0..n).contains(&j) { j } else { i.rem_euclid(n) }) as usize
 }
 
 /// Wrapped node indices `first, first + 1, ...` along one axis.
