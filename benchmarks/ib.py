@@ -113,15 +113,21 @@ def throughput(sizes, n=64):
         # Interleave 1- and 2-thread calls and keep the best of each, so both see the same load.
         calls = (lambda: sp.set_points(points), lambda: sp.spread(values), lambda: sp.interpolate(field))
         best = {1: [np.inf] * 3, 2: [np.inf] * 3}
+        cpu2 = wall2 = 0.0  # CPU time and wall time of the 2-thread spread calls
         t_end = time.perf_counter() + (4.0 if m <= 100_000 else 8.0)
         rounds = 0
         while rounds < 3 or (time.perf_counter() < t_end and rounds < 200):
             for threads in (1, 2):
                 activefiber.set_num_threads(threads)
                 for j, f in enumerate(calls):
-                    best[threads][j] = min(best[threads][j], best_time(f, budget=0.0))
+                    c0 = time.process_time()
+                    t = best_time(f, budget=0.0)
+                    if threads == 2 and j == 1:
+                        cpu2, wall2 = cpu2 + time.process_time() - c0, wall2 + t
+                    best[threads][j] = min(best[threads][j], t)
             rounds += 1
         res = {t: tuple(v) for t, v in best.items()}
+        res["cores"] = cpu2 / wall2
         if kind == "center":
             budget = 0.0 if m >= 1_000_000 else 0.3  # one call at 10⁶ points
             t_np_s = best_time(lambda: numpy_spread(grid, points, values), budget)
@@ -176,9 +182,13 @@ def main():
         "# Immersed-boundary layer: spreading/interpolation throughput and kernel invariance",
         "",
         f"Machine: {cpu}, nproc = {ncpu}; engine threads 1 and 2; {now}.",
-        f"Load average (1 min) before/after the run: {load_before:.1f} / {load_after:.1f} "
-        "(the 2 cores are shared with other jobs; wall times, and the 2-thread speed-up most of all,",
-        "suffer when the load exceeds 1).",
+        f"Load average (1 min) before/after the run: {load_before:.1f} / {load_after:.1f}.",
+        "The 2 cores are shared with other jobs and Linux autogroup scheduling gives each session a",
+        "fair share of the CPUs whatever its thread count: when other sessions are busy, a 2-thread",
+        "call gets about the CPU time of a 1-thread call, and only calls shorter than a scheduler",
+        "slice can use idle moments. The last column (process CPU time / wall time during the",
+        "2-thread spread calls; 2.0 means both cores were ours) shows how much of the machine the",
+        "2-thread runs actually had; the parallel speed-up is meaningful only where it is near 2.",
         "Produced by `python benchmarks/ib.py`.",
         "",
         "## Throughput (6-point `bkp6` kernel, 3 components, 64³ grid, uniform random points)",
@@ -188,12 +198,13 @@ def main():
         "closed-form weights, `np.add.at` / fancy indexing, blocks of 5·10⁴ points, weights",
         "included (it has no reuse); one call timed at 10⁶ points. Speed-up vs NumPy compares",
         "NumPy to engine weights + spread (resp. + interp) on 2 threads; parallel speed-up is",
-        "spread (resp. interp) time on 1 thread over 2 threads.",
+        "spread (resp. interp) time on 1 thread over 2 threads (best of interleaved 1- and 2-thread",
+        "rounds).",
         "",
         "| points | kind | weights 1T | spread 1T | spread 2T | interp 1T | interp 2T "
         "| NumPy spread | NumPy interp | vs NumPy spread | vs NumPy interp "
-        "| parallel spread | parallel interp |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| parallel spread | parallel interp | cores used, 2T spread |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     mpts = lambda m, t: f"{m / t / 1e6:.2f}"  # noqa: E731
     for m, kind, res, tns, tni in rows:
@@ -203,7 +214,8 @@ def main():
         np_s = mpts(m, tns) if np.isfinite(tns) else "–"
         np_i = mpts(m, tni) if np.isfinite(tni) else "–"
         lines.append(f"| {m:.0e} | {kind} | {mpts(m, w1)} | {mpts(m, s1)} | {mpts(m, s2)} | {mpts(m, i1)} "
-                     f"| {mpts(m, i2)} | {np_s} | {np_i} | {vs_s} | {vs_i} | {s1 / s2:.2f} | {i1 / i2:.2f} |")
+                     f"| {mpts(m, i2)} | {np_s} | {np_i} | {vs_s} | {vs_i} | {s1 / s2:.2f} | {i1 / i2:.2f} "
+                     f"| {res['cores']:.2f} |")
     lines += [
         "",
         "## Hydrodynamic radius (MAC grid, `PeriodicGrid(64, 64.0)`, h = 1)",
