@@ -86,8 +86,9 @@ impl PySpreader {
         let vs = values.as_slice().expect("checked contiguous");
         let ws = weights.as_ref().map(|w| w.as_slice().expect("checked contiguous"));
         let field = detached(py, || {
+            // A fresh zero array: accumulate into it rather than zeroing it a second time.
             let mut field = ArrayD::<f64>::zeros(IxDyn(&out_shape));
-            self.lock().spread(vs, c, ws, field.as_slice_mut().expect("fresh array"))?;
+            self.lock().spread_add(vs, c, ws, field.as_slice_mut().expect("fresh array"))?;
             Ok::<_, IbError>(field)
         })?;
         Ok(field.into_pyarray(py))
