@@ -141,7 +141,7 @@ impl Spreader {
     pub fn is_empty(&self) -> bool {
         self.npoints == 0
     }
-    /// Number of components a field for this placement has given `c` point components.
+    /// Whether `c` components per point are allowed for this placement.
     fn check_components(&self, c: usize) -> Result<(), IbError> {
         match (self.placement, c) {
             (_, 0) => Err(IbError::NoComponents),
@@ -226,7 +226,7 @@ impl Spreader {
     /// `weights` into `out` (`c × n³`, overwritten). Each node of `out` is
     /// `Σ_m w_m Φ_m δ_h(x - X_m)` with `δ_h = h⁻³ φφφ`.
     pub fn spread(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
-        self.check_len("field", out.len(), c * self.grid.size(), format!("{c} x n³ with n = {}", self.grid.n()))?;
+        self.check_field("field", out.len(), c)?;
         out.par_iter_mut().with_min_len(4096).for_each(|v| *v = 0.0);
         self.spread_add(values, c, weights, out)
     }
@@ -235,12 +235,11 @@ impl Spreader {
     /// multipliers into one force field).
     pub fn spread_add(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
         self.check_components(c)?;
-        self.check_len("values", values.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
+        self.check_rows("values", values.len(), c)?;
         if let Some(w) = weights {
-            self.check_len("weights", w.len(), self.npoints, "one weight per point".into())?;
+            self.check_len("weights", w.len(), self.npoints, || "one weight per point".into())?;
         }
-        let size = self.grid.size();
-        self.check_len("field", out.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
+        self.check_field("field", out.len(), c)?;
         let ptr = FieldPtr(out.as_mut_ptr());
         let scale = self.grid.h().powi(-3);
         for ids in &self.colour_tiles {
@@ -266,9 +265,8 @@ impl Spreader {
     /// `<S F, u>_grid h³ = <F, S* u>`.
     pub fn interpolate(&self, field: &[f64], c: usize, out: &mut [f64]) -> Result<(), IbError> {
         self.check_components(c)?;
-        let size = self.grid.size();
-        self.check_len("field", field.len(), c * size, format!("{c} x n³ with n = {}", self.grid.n()))?;
-        self.check_len("out", out.len(), self.npoints * c, format!("{} points x {c} components", self.npoints))?;
+        self.check_field("field", field.len(), c)?;
+        self.check_rows("out", out.len(), c)?;
         // In sorted (tile) order for locality; each point's output row is written by one task.
         let ptr = FieldPtr(out.as_mut_ptr());
         self.members.par_iter().enumerate().with_min_len(256).for_each(|(pos, &i)| {
@@ -280,12 +278,20 @@ impl Spreader {
         Ok(())
     }
 
-    fn check_len(&self, name: &'static str, got: usize, expected: usize, what: String) -> Result<(), IbError> {
+    /// Length check; the description is only formatted on error (no allocation per call).
+    fn check_len(&self, name: &'static str, got: usize, expected: usize, what: impl FnOnce() -> String) -> Result<(), IbError> {
         if got == expected {
             Ok(())
         } else {
-            Err(IbError::Length { name, got, expected, what })
+            Err(IbError::Length { name, got, expected, what: what() })
         }
+    }
+
+    fn check_field(&self, name: &'static str, len: usize, c: usize) -> Result<(), IbError> {
+        self.check_len(name, len, c * self.grid.size(), || format!("{c} x n³ with n = {}", self.grid.n()))
+    }
+    fn check_rows(&self, name: &'static str, len: usize, c: usize) -> Result<(), IbError> {
+        self.check_len(name, len, self.npoints * c, || format!("{} points x {c} components", self.npoints))
     }
 
     /// Weights and first node of the point at sorted position `i`, every axis, component `comp`.
