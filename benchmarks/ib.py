@@ -113,7 +113,8 @@ def throughput(sizes, n=64):
         # Interleave 1- and 2-thread calls and keep the best of each, so both see the same load.
         calls = (lambda: sp.set_points(points), lambda: sp.spread(values), lambda: sp.interpolate(field))
         best = {1: [np.inf] * 3, 2: [np.inf] * 3}
-        cpu2 = wall2 = 0.0  # CPU time and wall time of the 2-thread spread calls
+        cpu = {1: 0.0, 2: 0.0}  # CPU time of the spread calls
+        wall2 = 0.0  # wall time of the 2-thread spread calls
         t_end = time.perf_counter() + (4.0 if m <= 100_000 else 8.0)
         rounds = 0
         while rounds < 3 or (time.perf_counter() < t_end and rounds < 200):
@@ -122,12 +123,15 @@ def throughput(sizes, n=64):
                 for j, f in enumerate(calls):
                     c0 = time.process_time()
                     t = best_time(f, budget=0.0)
-                    if threads == 2 and j == 1:
-                        cpu2, wall2 = cpu2 + time.process_time() - c0, wall2 + t
+                    if j == 1:
+                        cpu[threads] += time.process_time() - c0
+                        wall2 += t if threads == 2 else 0.0
                     best[threads][j] = min(best[threads][j], t)
             rounds += 1
         res = {t: tuple(v) for t, v in best.items()}
-        res["cores"] = cpu2 / wall2
+        res["cores"] = cpu[2] / wall2
+        res["work"] = cpu[2] / cpu[1]
+        res["bound"] = partition_bound(grid, points, kernel_width=6)
         if kind == "center":
             budget = 0.0 if m >= 1_000_000 else 0.3  # one call at 10⁶ points
             t_np_s = best_time(lambda: numpy_spread(grid, points, values), budget)
@@ -139,6 +143,31 @@ def throughput(sizes, n=64):
             t_np_s = t_np_i = float("nan")
         rows.append((m, kind, res, t_np_s, t_np_i))
     return rows
+
+
+def partition_bound(grid, points, kernel_width):
+    """Upper bound on the 2-thread speed-up of spreading allowed by the engine's partition.
+
+    Mirrors the tiling of ``crates/ib/src/spreader.rs``: an even number of x-y tiles per axis,
+    each at least one kernel width wide, spread in four colours one after the other. With work
+    proportional to the points of a tile and whole tiles per task, each colour's makespan on two
+    workers is taken from a longest-first greedy assignment; the bound is total work over the
+    sum of the colours' makespans.
+    """
+    n = grid.n
+    tiles = max(2 * (n // (2 * kernel_width)), 1)
+    cell = np.floor((points[:, :2] + 0.5 * grid.length) / grid.h).astype(int) % n
+    t = cell * tiles // n
+    counts = np.zeros((tiles, tiles))
+    np.add.at(counts, (t[:, 0], t[:, 1]), 1)
+    span = 0.0
+    for cx in (0, 1):
+        for cy in (0, 1):
+            loads = [0.0, 0.0]
+            for c in sorted(counts[cx::2, cy::2].ravel(), reverse=True):
+                loads[loads.index(min(loads))] += c
+            span += max(loads)
+    return len(points) / span
 
 
 def translation_invariance(n=32, shifts=24, separations=(0, 1, 2, 4, 8)):
@@ -189,6 +218,9 @@ def main():
         "slice can use idle moments. The last column (process CPU time / wall time during the",
         "2-thread spread calls; 2.0 means both cores were ours) shows how much of the machine the",
         "2-thread runs actually had; the parallel speed-up is meaningful only where it is near 2.",
+        "`CPU time 2T/1T` is the total work of a 2-thread spread over a 1-thread one (parallel",
+        "overhead); `partition bound` is the largest 2-thread speed-up the fixed tile partition",
+        "allows for these points (`partition_bound` in the script; a model, not a timing).",
         "Produced by `python benchmarks/ib.py`.",
         "",
         "## Throughput (6-point `bkp6` kernel, 3 components, 64³ grid, uniform random points)",
@@ -203,8 +235,9 @@ def main():
         "",
         "| points | kind | weights 1T | spread 1T | spread 2T | interp 1T | interp 2T "
         "| NumPy spread | NumPy interp | vs NumPy spread | vs NumPy interp "
-        "| parallel spread | parallel interp | cores used, 2T spread |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| parallel spread | parallel interp | cores used, 2T spread | CPU time 2T/1T, spread "
+        "| partition bound, spread |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     mpts = lambda m, t: f"{m / t / 1e6:.2f}"  # noqa: E731
     for m, kind, res, tns, tni in rows:
@@ -215,7 +248,7 @@ def main():
         np_i = mpts(m, tni) if np.isfinite(tni) else "–"
         lines.append(f"| {m:.0e} | {kind} | {mpts(m, w1)} | {mpts(m, s1)} | {mpts(m, s2)} | {mpts(m, i1)} "
                      f"| {mpts(m, i2)} | {np_s} | {np_i} | {vs_s} | {vs_i} | {s1 / s2:.2f} | {i1 / i2:.2f} "
-                     f"| {res['cores']:.2f} |")
+                     f"| {res['cores']:.2f} | {res['work']:.2f} | {res['bound']:.2f} |")
     lines += [
         "",
         "## Hydrodynamic radius (MAC grid, `PeriodicGrid(64, 64.0)`, h = 1)",
