@@ -115,7 +115,7 @@ def throughput(sizes, n=64):
         best = {1: [np.inf] * 3, 2: [np.inf] * 3}
         cpu = {1: 0.0, 2: 0.0}  # CPU time of the spread calls
         wall2 = 0.0  # wall time of the 2-thread spread calls
-        t_end = time.perf_counter() + (4.0 if m <= 100_000 else 8.0)
+        t_end = time.perf_counter() + {100_000: 12.0, 1_000_000: 8.0}.get(m, 3.0)
         rounds = 0
         while rounds < 3 or (time.perf_counter() < t_end and rounds < 200):
             for threads in (1, 2):
