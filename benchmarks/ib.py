@@ -215,7 +215,7 @@ def main():
         "The 2 cores are shared with other jobs and Linux autogroup scheduling gives each session a",
         "fair share of the CPUs whatever its thread count: when other sessions are busy, a 2-thread",
         "call gets about the CPU time of a 1-thread call, and only calls shorter than a scheduler",
-        "slice can use idle moments. The last column (process CPU time / wall time during the",
+        "slice can use idle moments. The `cores used` column (process CPU time / wall time during the",
         "2-thread spread calls; 2.0 means both cores were ours) shows how much of the machine the",
         "2-thread runs actually had; the parallel speed-up is meaningful only where it is near 2.",
         "`CPU time 2T/1T` is the total work of a 2-thread spread over a 1-thread one (parallel",
