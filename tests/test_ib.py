@@ -31,6 +31,7 @@ def test_kernel_sums_moments_and_sum_of_squares_at_random_shifts(name):
     assert np.abs((w**2).sum(axis=1) - SUM_OF_SQUARES[name]).max() < 1e-14
     assert w.min() >= -1e-16
     assert k(np.array([k.support, -k.support, 10.0])).tolist() == [0.0, 0.0, 0.0]
+    assert k(0.25) == k(-0.25) == k(np.array([[0.25]]))[0, 0]
 
 
 def test_bkp6_second_moment_is_k_and_third_moment_vanishes():
@@ -87,6 +88,20 @@ def test_spread_interp_adjoint(kind, kernel):
         lhs = np.vdot(g.spread(points, F, kind, kernel), u) * g.h**3
         rhs = np.vdot(F, g.interpolate(u, points, kind, kernel))
         assert abs(lhs - rhs) < 1e-13 * abs(rhs)
+
+
+@pytest.mark.parametrize("kernel", ["bkp6", "peskin4"])
+def test_spread_matches_direct_sum_over_periodic_images(kernel):
+    g = PeriodicGrid(16, 1.0)
+    rng = np.random.default_rng(8)
+    points, F = rng.uniform(-0.7, 0.7, (5, 3)), rng.standard_normal((5, 3))
+    phi = ib.kernel(kernel)
+    got = g.spread(points, F, "faces", kernel)
+    for d, kind in enumerate(("face_x", "face_y", "face_z")):
+        x = g.nodes(kind)[..., None, :]
+        r = (x - points + g.length / 2) % g.length - g.length / 2  # nearest image
+        delta = np.prod(phi(r / g.h), axis=-1) / g.h**3
+        assert np.abs(got[d] - delta @ F[:, d]).max() < 1e-12 * np.abs(got[d]).max()
 
 
 def test_spread_conserves_total_and_first_moment():
