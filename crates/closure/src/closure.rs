@@ -25,12 +25,13 @@ pub struct BinghamClosure {
 /// Euclidean projection of descending `mu` onto the simplex `{μ ≥ 0, Σμ = 1}` (order kept).
 #[inline]
 fn project_simplex(mu: [f64; 3]) -> [f64; 3] {
+    const INV: [f64; 3] = [1.0, 0.5, 1.0 / 3.0];
     let mut cum = 0.0;
     let mut theta = 0.0;
-    for (j, &m) in mu.iter().enumerate() {
-        cum += m;
-        let t = (cum - 1.0) / (j as f64 + 1.0);
-        if m - t > 0.0 {
+    for j in 0..3 {
+        cum += mu[j];
+        let t = (cum - 1.0) * INV[j];
+        if mu[j] - t > 0.0 {
             theta = t;
         }
     }

@@ -82,28 +82,33 @@ pub fn sym_eigen(q: &[f64; 6]) -> Eigen {
     let p = (p2 / 6.0).sqrt();
     let det = a * (b * c - q[4] * q[4]) - q[1] * (q[1] * c - q[4] * q[2]) + q[2] * (q[1] * q[4] - b * q[2]);
     let r = (0.5 * det / (p * p * p)).clamp(-1.0, 1.0);
-    let phi = r.acos() / 3.0;
-    let l1 = mean + 2.0 * p * phi.cos();
-    let l3 = mean + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
-    let l2 = 3.0 * mean - l1 - l3;
-    let top_isolated = l1 - l2 >= l2 - l3;
+    // The eigenvalues of B = (Q - mean I)/p solve x³ - 3x = 2r. The extreme one furthest from the
+    // middle is the largest root of x³ - 3x = 2|r|, in [√3, 2], for the top eigenvalue when r ≥ 0
+    // and the bottom one (negated) otherwise. On that interval f' = 3x² - 3 ≥ 6, so Newton from a
+    // quadratic guess (error < 5e-3) reaches round-off in three steps, without trigonometry.
+    let rho = r.abs();
+    let mut x = 3f64.sqrt() + rho * (1.0 / 3.0 - 0.065_384_140_902_210_3 * rho);
+    for _ in 0..3 {
+        x -= (x * (x * x - 3.0) - 2.0 * rho) / (3.0 * (x * x - 1.0));
+    }
+    let top_isolated = r >= 0.0;
+    let (l1, l3) = (mean + p * x, mean - p * x);
     let w = isolated_vector(q, if top_isolated { l1 } else { l3 });
     let u = orthogonal(w);
     let v = cross(w, u);
     let (qu, qv) = (sym_mul(q, u), sym_mul(q, v));
     let (auu, auv, avv) = (dot(u, qu), dot(u, qv), dot(v, qv));
-    let (cs, sn, t) = if auv == 0.0 {
-        (1.0, 0.0, 0.0)
-    } else {
-        let theta = (avv - auu) / (2.0 * auv);
-        let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-        let cs = 1.0 / (t * t + 1.0).sqrt();
-        (cs, t * cs, t)
-    };
-    let (eu, ev) = (auu - t * auv, avv + t * auv);
-    let up = [cs * u[0] - sn * v[0], cs * u[1] - sn * v[1], cs * u[2] - sn * v[2]];
-    let vp = [sn * u[0] + cs * v[0], sn * u[1] + cs * v[1], sn * u[2] + cs * v[2]];
-    let ((eh, xh), (el, xl)) = if eu >= ev { ((eu, up), (ev, vp)) } else { ((ev, vp), (eu, up)) };
+    // The 2x2 block [[auu, auv], [auv, avv]]: eigenvalues mid ± rad, and the eigenvector of the
+    // larger one written in the form without cancellation.
+    let half = 0.5 * (auu - avv);
+    let mid = 0.5 * (auu + avv);
+    let rad = (half * half + auv * auv).sqrt();
+    let (x, y) = if half >= 0.0 { (half + rad, auv) } else { (auv, rad - half) };
+    let norm = (x * x + y * y).sqrt();
+    let (x, y) = if norm > 0.0 { (x / norm, y / norm) } else { (1.0, 0.0) };
+    let xh = [x * u[0] + y * v[0], x * u[1] + y * v[1], x * u[2] + y * v[2]];
+    let xl = [x * v[0] - y * u[0], x * v[1] - y * u[1], x * v[2] - y * u[2]];
+    let (eh, el) = (mid + rad, mid - rad);
     let lw = dot(w, sym_mul(q, w));
     if top_isolated {
         Eigen { values: [lw, eh, el], vectors: [w, xh, xl] }
