@@ -16,8 +16,8 @@ const S_ISO: [f64; 3] = [1.0 / 5.0, 1.0 / 15.0, 1.0 / 5.0];
 /// Piecewise Chebyshev table of the three fitted eigenframe moments.
 #[derive(Debug, Clone)]
 pub struct MomentTable {
-    r_breaks: Vec<f64>,
-    s_breaks: Vec<f64>,
+    r_axis: Axis,
+    s_axis: Axis,
     n: usize,
     /// Per patch `(ir, is)`: `n * n * 3` values ordered `[i][j][k]`.
     coeffs: Vec<f64>,
@@ -48,12 +48,46 @@ fn chebyshev(x: f64, n: usize, t: &mut [f64; MAX_DEGREE + 1]) {
     }
 }
 
-/// Patch index and local coordinate in [-1, 1] of `x` on the breakpoints `b`.
-#[inline(always)]
-fn locate(b: &[f64], x: f64) -> (usize, f64) {
-    let i = b.partition_point(|&v| v <= x).clamp(1, b.len() - 1) - 1;
-    let (lo, hi) = (b[i], b[i + 1]);
-    (i, ((2.0 * x - lo - hi) / (hi - lo)).clamp(-1.0, 1.0))
+/// Cells of the uniform lookup grid that maps a coordinate to its patch without a binary search
+/// (whose unpredictable branches cost more than the rest of the lookup).
+const LOOKUP: usize = 4096;
+
+/// Breakpoints of one variable with a uniform lookup grid over [0, 1].
+#[derive(Debug, Clone)]
+struct Axis {
+    breaks: Vec<f64>,
+    /// `first[c]`: the patch containing `c / LOOKUP`.
+    first: Vec<u32>,
+}
+
+impl Axis {
+    fn new(breaks: &[f64]) -> Self {
+        let last = breaks.len() - 2;
+        let first = (0..LOOKUP)
+            .map(|c| {
+                let x = c as f64 / LOOKUP as f64;
+                (breaks.partition_point(|&v| v <= x).clamp(1, last + 1) - 1) as u32
+            })
+            .collect();
+        Axis { breaks: breaks.to_vec(), first }
+    }
+
+    fn patches(&self) -> usize {
+        self.breaks.len() - 1
+    }
+
+    /// Patch index and local coordinate in [-1, 1] of `x` in [0, 1].
+    #[inline(always)]
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let c = ((x * LOOKUP as f64) as usize).min(LOOKUP - 1);
+        let mut i = self.first[c] as usize;
+        let last = self.breaks.len() - 2;
+        while i < last && x >= self.breaks[i + 1] {
+            i += 1;
+        }
+        let (lo, hi) = (self.breaks[i], self.breaks[i + 1]);
+        (i, ((2.0 * x - lo - hi) / (hi - lo)).clamp(-1.0, 1.0))
+    }
 }
 
 impl MomentTable {
@@ -81,7 +115,7 @@ impl MomentTable {
                 }
             }
         }
-        Ok(MomentTable { r_breaks: r_breaks.to_vec(), s_breaks: s_breaks.to_vec(), n, coeffs: packed })
+        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, coeffs: packed })
     }
 
     /// Polynomial degree per variable.
@@ -96,14 +130,14 @@ impl MomentTable {
         let r = 1.0 - 3.0 * m3;
         let den = m1 + m2 - 2.0 * m3;
         let s = if den > 0.0 { ((m1 - m2) / den).clamp(0.0, 1.0) } else { 0.5 };
-        let (ir, x) = locate(&self.r_breaks, r);
-        let (is, y) = locate(&self.s_breaks, s);
+        let (ir, x) = self.r_axis.locate(r);
+        let (is, y) = self.s_axis.locate(s);
         let n = self.n;
         let mut tx = [0.0; MAX_DEGREE + 1];
         let mut ty = [0.0; MAX_DEGREE + 1];
         chebyshev(x, n, &mut tx);
         chebyshev(y, n, &mut ty);
-        let base = (ir * (self.s_breaks.len() - 1) + is) * 3 * n * n;
+        let base = (ir * self.s_axis.patches() + is) * 3 * n * n;
         let c = &self.coeffs[base..base + 3 * n * n];
         let mut g = [0.0; 3];
         for i in 0..n {
@@ -160,6 +194,18 @@ pub(crate) mod tests {
         let mu = [0.5, 0.3, 0.2];
         let r = 1.0 - 3.0 * 0.2;
         assert!((t.moments(mu)[0][0] - (0.2 + r * (2.0 * r - 1.0))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn lookup_finds_the_patch_of_every_coordinate() {
+        let breaks = [0.0, 0.3, 0.75, 0.9, 0.99, 0.9999, 0.99999, 1.0];
+        let axis = Axis::new(&breaks);
+        for k in 0..=20000 {
+            let x = 1.0 - (k as f64 / 20000.0).powi(4);
+            let (i, local) = axis.locate(x);
+            assert!(breaks[i] <= x && (x < breaks[i + 1] || i == breaks.len() - 2), "{x} -> {i}");
+            assert!((-1.0..=1.0).contains(&local));
+        }
     }
 
     #[test]
