@@ -55,12 +55,15 @@ def random_q_field(rng, n):
 
 
 def best_time(f, repeat):
-    best = np.inf
+    """Best wall time and best process CPU time of `repeat` calls (CPU time is robust to other
+    processes on a shared machine for 1-thread runs; wall time is what a step sees)."""
+    wall = cpu = np.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         f()
-        best = min(best, time.perf_counter() - t)
-    return best
+        wall = min(wall, time.perf_counter() - t)
+        cpu = min(cpu, time.process_time() - c)
+    return wall, cpu
 
 
 def engine(table: Table):
@@ -101,14 +104,14 @@ def main() -> None:
     designs.append((f"shipped: patches {shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}, degree {shipped.degree}", shipped))
 
     activefiber.set_num_threads(1)
-    t_np = best_time(lambda: numpy_contract(shipped, q[: m // 8], a[: m // 8]), 2) * 8
+    t_np = best_time(lambda: numpy_contract(shipped, q[: m // 8], a[: m // 8]), 2)[1] * 8
     rows = []
     for name, table in designs:
         err = float(np.abs(table.moments(*pts) - exact).max())
         core = engine(table)
         core.contract(q6, a6)
-        t1 = best_time(lambda: core.contract(q6, a6), 5)
-        rows.append((name, table.degree, err, 1e9 * t1 / m, m / t1 / 1e6))
+        wall, cpu = best_time(lambda: core.contract(q6, a6), 5)
+        rows.append((name, table.degree, err, 1e9 * cpu / m, 1e9 * wall / m, m / cpu / 1e6))
         print(rows[-1])
 
     core = engine(shipped)
@@ -116,8 +119,8 @@ def main() -> None:
     for threads in (1, 2):
         activefiber.set_num_threads(threads)
         core.contract(q6, a6)
-        t = best_time(lambda: core.contract(q6, a6), 10)
-        through[threads] = m / t / 1e6
+        wall, cpu = best_time(lambda: core.contract(q6, a6), 10)
+        through[threads] = (m / wall / 1e6, cpu / wall)
     # Accuracy of the engine against the NumPy reference on the same field (same table).
     b6, _ = core.contract(q6, a6)
     ref = numpy_contract(shipped, q[:4096], a[:4096])
@@ -138,24 +141,24 @@ def main() -> None:
         "",
         "## Work-precision (1 thread)",
         "",
-        "| evaluator | degree | max error of S | ns / point | M contractions / s |",
-        "|---|---:|---:|---:|---:|",
+        "| evaluator | degree | max error of S | CPU ns / point | wall ns / point | M contractions / CPU s |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
-    for name, deg, err, ns, mps in rows:
-        lines.append(f"| {name} | {deg} | {err:.1e} | {ns:.0f} | {mps:.2f} |")
+    for name, deg, err, ns, wns, mps in rows:
+        lines.append(f"| {name} | {deg} | {err:.1e} | {ns:.0f} | {wns:.0f} | {mps:.2f} |")
     lines.append(f"| baseline: NumPy reference (eigh + table + einsum), shipped table | {shipped.degree} | same | "
-                 f"{1e9 * t_np / m:.0f} | {m / t_np / 1e6:.2f} |")
+                 f"{1e9 * t_np / m:.0f} | | {m / t_np / 1e6:.2f} |")
     lines += [
         "",
         f"## Throughput of `contract` on {N}³ points, shipped table",
         "",
-        "| threads | M contractions / s |",
-        "|---:|---:|",
-        f"| 1 | {through[1]:.2f} |",
-        f"| 2 | {through[2]:.2f} |",
+        "| threads | M contractions / s (wall) | CPU time / wall time |",
+        "|---:|---:|---:|",
+        f"| 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
+        f"| 2 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
         "",
         f"Target 20 M/s on 2 threads at max error 1e-10: "
-        f"{'met' if through[2] >= 20 else 'not met'} ({through[2]:.1f} M/s).",
+        f"{'met' if through[2][0] >= 20 else 'not met'} ({through[2][0]:.1f} M/s wall).",
         f"Engine vs NumPy reference on the same points: max difference {dev:.1e}.",
         "",
     ]

@@ -10,7 +10,7 @@
 use crate::error::ClosureError;
 
 /// Largest supported polynomial degree per variable.
-pub const MAX_DEGREE: usize = 15;
+pub const MAX_DEGREE: usize = 63;
 const S_ISO: [f64; 3] = [1.0 / 5.0, 1.0 / 15.0, 1.0 / 5.0];
 
 /// Piecewise Chebyshev table of the three fitted eigenframe moments.
@@ -37,7 +37,7 @@ fn check_breaks(name: &'static str, b: &[f64]) -> Result<(), ClosureError> {
 
 /// Chebyshev values `T_0(x) .. T_{n-1}(x)`.
 #[inline(always)]
-fn chebyshev(x: f64, n: usize, t: &mut [f64; MAX_DEGREE + 1]) {
+fn chebyshev<const N: usize>(x: f64, n: usize, t: &mut [f64; N]) {
     t[0] = 1.0;
     if n > 1 {
         t[1] = x;
@@ -118,26 +118,14 @@ impl MomentTable {
         Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, coeffs: packed })
     }
 
-    /// Polynomial degree per variable.
-    pub fn degree(&self) -> usize {
-        self.n - 1
-    }
-
-    /// Eigenframe moments `S_iijj` (symmetric 3x3) for feasible ordered eigenvalues `mu`.
-    #[inline]
-    pub fn moments(&self, mu: [f64; 3]) -> [[f64; 3]; 3] {
-        let [m1, m2, m3] = mu;
-        let r = 1.0 - 3.0 * m3;
-        let den = m1 + m2 - 2.0 * m3;
-        let s = if den > 0.0 { ((m1 - m2) / den).clamp(0.0, 1.0) } else { 0.5 };
-        let (ir, x) = self.r_axis.locate(r);
-        let (is, y) = self.s_axis.locate(s);
+    /// `Σ_ij c_kij T_i(x) T_j(y)` on the patch starting at `base`, for k = 0, 1, 2.
+    #[inline(always)]
+    fn patch_sum<const N: usize>(&self, base: usize, x: f64, y: f64) -> [f64; 3] {
         let n = self.n;
-        let mut tx = [0.0; MAX_DEGREE + 1];
-        let mut ty = [0.0; MAX_DEGREE + 1];
+        let mut tx = [0.0; N];
+        let mut ty = [0.0; N];
         chebyshev(x, n, &mut tx);
         chebyshev(y, n, &mut ty);
-        let base = (ir * self.s_axis.patches() + is) * 3 * n * n;
         let c = &self.coeffs[base..base + 3 * n * n];
         let mut g = [0.0; 3];
         for i in 0..n {
@@ -152,6 +140,26 @@ impl MomentTable {
             g[1] += tx[i] * acc[1];
             g[2] += tx[i] * acc[2];
         }
+        g
+    }
+
+    /// Polynomial degree per variable.
+    pub fn degree(&self) -> usize {
+        self.n - 1
+    }
+
+    /// Eigenframe moments `S_iijj` (symmetric 3x3) for feasible ordered eigenvalues `mu`.
+    #[inline]
+    pub fn moments(&self, mu: [f64; 3]) -> [[f64; 3]; 3] {
+        let [m1, m2, m3] = mu;
+        let r = 1.0 - 3.0 * m3;
+        let den = m1 + m2 - 2.0 * m3;
+        let s = if den > 0.0 { ((m1 - m2) / den).clamp(0.0, 1.0) } else { 0.5 };
+        let (ir, x) = self.r_axis.locate(r);
+        let (is, y) = self.s_axis.locate(s);
+        let base = (ir * self.s_axis.patches() + is) * 3 * self.n * self.n;
+        // Small stack buffers for the usual degrees (zeroing 64-entry ones costs more than the sum).
+        let g = if self.n <= 16 { self.patch_sum::<16>(base, x, y) } else { self.patch_sum::<{ MAX_DEGREE + 1 }>(base, x, y) };
         let s11 = S_ISO[0] + r * g[0];
         let s12 = S_ISO[1] + r * g[1];
         let s22 = S_ISO[2] + r * g[2];
@@ -206,6 +214,20 @@ pub(crate) mod tests {
             assert!(breaks[i] <= x && (x < breaks[i + 1] || i == breaks.len() - 2), "{x} -> {i}");
             assert!((-1.0..=1.0).contains(&local));
         }
+    }
+
+    #[test]
+    fn high_degree_path_matches_low_degree_path() {
+        // The same polynomial g_1 = T_1(y) stored at degree 1 and at degree 20.
+        let (lo, hi) = (1usize, 20usize);
+        let mut c_lo = vec![0.0; 3 * (lo + 1) * (lo + 1)];
+        let mut c_hi = vec![0.0; 3 * (hi + 1) * (hi + 1)];
+        c_lo[(lo + 1) * (lo + 1) + 1] = 1.0; // k = 1, i = 0, j = 1
+        c_hi[(hi + 1) * (hi + 1) + 1] = 1.0;
+        let t_lo = MomentTable::new(&[0.0, 1.0], &[0.0, 1.0], lo, &c_lo).unwrap();
+        let t_hi = MomentTable::new(&[0.0, 1.0], &[0.0, 1.0], hi, &c_hi).unwrap();
+        let mu = [0.55, 0.3, 0.15];
+        assert_eq!(t_lo.moments(mu), t_hi.moments(mu));
     }
 
     #[test]
