@@ -115,12 +115,15 @@ def main() -> None:
         print(rows[-1])
 
     core = engine(shipped)
-    through = {}
+    a2 = np.ascontiguousarray(np.stack([a6, a6[::-1]]))
+    through, pair = {}, {}
     for threads in (1, 2):
         activefiber.set_num_threads(threads)
         core.contract(q6, a6)
         wall, cpu = best_time(lambda: core.contract(q6, a6), 10)
         through[threads] = (m / wall / 1e6, cpu / wall)
+        wall, cpu = best_time(lambda: core.contract(q6, a2), 5)
+        pair[threads] = (2 * m / wall / 1e6, cpu / wall)
     # Accuracy of the engine against the NumPy reference on the same field (same table).
     b6, _ = core.contract(q6, a6)
     ref = numpy_contract(shipped, q[:4096], a[:4096])
@@ -152,10 +155,12 @@ def main() -> None:
         "",
         f"## Throughput of `contract` on {N}³ points, shipped table",
         "",
-        "| threads | M contractions / s (wall) | CPU time / wall time |",
-        "|---:|---:|---:|",
-        f"| 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
-        f"| 2 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
+        "| threads | A fields per Q | M contractions / s (wall) | CPU time / wall time |",
+        "|---:|---:|---:|---:|",
+        f"| 1 | 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
+        f"| 2 | 1 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
+        f"| 1 | 2 (stacked, as the time step uses it) | {pair[1][0]:.2f} | {pair[1][1]:.2f} |",
+        f"| 2 | 2 (stacked) | {pair[2][0]:.2f} | {pair[2][1]:.2f} |",
         "",
         f"Target 20 M/s on 2 threads at max error 1e-10: "
         f"{'met' if through[2][0] >= 20 else 'not met'} ({through[2][0]:.1f} M/s wall).",

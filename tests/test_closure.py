@@ -150,3 +150,23 @@ def test_shipped_table_records_format_and_accuracy():
     t = table.Table.load()
     assert t.metadata["format_version"] == table.FORMAT_VERSION
     assert t.metadata["max_error_S"] <= 1e-10
+
+
+def test_stacked_fields_equal_separate_contractions():
+    rng = np.random.default_rng(23)
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 64), axis=1)
+    rot = rotations(rng, 64)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, 4, 4, 4))
+    a6 = rng.normal(size=(2, 6, 4, 4, 4))
+    both, projected = closure.contract_fields(q6, a6)
+    assert projected == 0 and both.shape == a6.shape
+    for k in range(2):
+        one, _ = closure.contract_fields(q6, np.ascontiguousarray(a6[k]))
+        assert np.array_equal(both[k], one)
+        a = np.zeros((64, 3, 3))
+        a[:, rows, cols] = a6[k].reshape(6, -1).T
+        a[:, cols, rows] = a6[k].reshape(6, -1).T
+        b = closure.contract(q, a)
+        assert np.abs(b[:, rows, cols].T.reshape(6, 4, 4, 4) - one).max() <= 1e-15

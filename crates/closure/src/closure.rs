@@ -95,40 +95,46 @@ impl BinghamClosure {
     /// components of `m` values each (component-major). Parallel over points; returns the
     /// number of infeasible Q that were projected.
     pub fn contract(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
+        self.contract_many(q, a, out)
+    }
+
+    /// `out_k = S_B(Q):A_k` for `K >= 1` tensor fields sharing one Q field (the time step needs
+    /// two): `a` and `out` hold `K` stacked `(6, m)` fields, so the eigen-decomposition and the
+    /// table are evaluated once per point for all of them. Returns the number of projected Q.
+    pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let m = q.len() / 6;
-        for (name, len) in [("q", q.len()), ("a", a.len()), ("out", out.len())] {
-            if len != 6 * m || (name != "q" && len != q.len()) {
-                return Err(ClosureError::Length { name, got: len, expected: 6 * m, points: m });
-            }
+        if q.len() != 6 * m || m == 0 {
+            return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m.max(1), points: m });
         }
-        let (o0, rest) = out.split_at_mut(m);
-        let (o1, rest) = rest.split_at_mut(m);
-        let (o2, rest) = rest.split_at_mut(m);
-        let (o3, rest) = rest.split_at_mut(m);
-        let (o4, o5) = rest.split_at_mut(m);
-        let count = o0
-            .par_chunks_mut(CHUNK)
-            .zip(o1.par_chunks_mut(CHUNK))
-            .zip(o2.par_chunks_mut(CHUNK))
-            .zip(o3.par_chunks_mut(CHUNK))
-            .zip(o4.par_chunks_mut(CHUNK))
-            .zip(o5.par_chunks_mut(CHUNK))
-            .enumerate()
-            .map(|(chunk, (((((c0, c1), c2), c3), c4), c5))| {
-                let start = chunk * CHUNK;
+        let k = a.len() / (6 * m);
+        if a.len() != 6 * m * k || k == 0 {
+            return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
+        }
+        if out.len() != a.len() {
+            return Err(ClosureError::Length { name: "out", got: out.len(), expected: a.len(), points: m });
+        }
+        let dst = SharedOut(out.as_mut_ptr());
+        let chunks = m.div_ceil(CHUNK);
+        let count = (0..chunks)
+            .into_par_iter()
+            .map(|chunk| {
+                let dst = &dst;
                 let mut projected = 0usize;
-                for t in 0..c0.len() {
-                    let p = start + t;
+                for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(m) {
                     let qp = [q[p], q[m + p], q[2 * m + p], q[3 * m + p], q[4 * m + p], q[5 * m + p]];
-                    let ap = [a[p], a[m + p], a[2 * m + p], a[3 * m + p], a[4 * m + p], a[5 * m + p]];
-                    let (b, bad) = self.contract_point(&qp, &ap);
+                    let (e, bad) = self.frame(&qp);
+                    let s = self.table.moments(e.values);
                     projected += bad as usize;
-                    c0[t] = b[0];
-                    c1[t] = b[1];
-                    c2[t] = b[2];
-                    c3[t] = b[3];
-                    c4[t] = b[4];
-                    c5[t] = b[5];
+                    for f in 0..k {
+                        let base = 6 * m * f + p;
+                        let ap = [a[base], a[base + m], a[base + 2 * m], a[base + 3 * m], a[base + 4 * m], a[base + 5 * m]];
+                        let b = contract_frame(&e, &s, &ap);
+                        for (c, &bc) in b.iter().enumerate() {
+                            // SAFETY: index < out.len() (checked above); every chunk writes only
+                            // the points of its own range, so the writes of tasks are disjoint.
+                            unsafe { *dst.0.add(base + c * m) = bc };
+                        }
+                    }
                 }
                 projected
             })
@@ -159,6 +165,11 @@ impl BinghamClosure {
         Ok(count)
     }
 }
+
+/// The output pointer shared by the tasks of one call, which write disjoint points.
+struct SharedOut(*mut f64);
+// SAFETY: the tasks write disjoint indices (see `contract_many`) and the call outlives them.
+unsafe impl Sync for SharedOut {}
 
 /// Contract in the eigenframe of `e` with moments `s` and rotate back.
 #[inline(always)]
@@ -277,6 +288,29 @@ mod tests {
         let p = rotated([0.65, 0.35, 0.0], 0.3);
         for k in 0..6 {
             assert!((b[k] - p[k]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn contract_many_equals_separate_contractions() {
+        let c = closure();
+        let m = 3000; // more than one chunk
+        let mut q = vec![0.0; 6 * m];
+        let mut a = vec![0.0; 12 * m];
+        for p in 0..m {
+            let qp = rotated([0.5, 0.3, 0.2], p as f64 * 1e-3);
+            for k in 0..6 {
+                q[k * m + p] = qp[k];
+                a[k * m + p] = (p + k) as f64 * 1e-3;
+                a[6 * m + k * m + p] = ((p * k) % 7) as f64;
+            }
+        }
+        let mut both = vec![0.0; 12 * m];
+        c.contract_many(&q, &a, &mut both).unwrap();
+        let mut one = vec![0.0; 6 * m];
+        for f in 0..2 {
+            c.contract(&q, &a[6 * m * f..6 * m * (f + 1)], &mut one).unwrap();
+            assert_eq!(&both[6 * m * f..6 * m * (f + 1)], &one[..]);
         }
     }
 

@@ -58,23 +58,25 @@ impl PyBinghamClosure {
         self.core.table().degree()
     }
 
-    /// `S_B(Q):A` on `(6, ...)` fields; returns `(out, projected)`.
+    /// `S_B(Q):A` on `(6, ...)` fields, or on `k` stacked A fields `(k, 6, ...)` sharing Q;
+    /// returns `(out, projected)` with `out` shaped like `a`.
     fn contract<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
         let q = f64_array(q, "q")?;
         let a = f64_array(a, "a")?;
         sym_field_shape("q", q.shape())?;
-        if a.shape() != q.shape() {
+        let stacked = a.shape().len() == q.shape().len() + 1 && a.shape()[1..] == *q.shape();
+        if a.shape() != q.shape() && !stacked {
             return Err(PyValueError::new_err(format!(
-                "a: shape {:?} is not allowed; expected the shape of q, {:?}",
+                "a: shape {:?} is not allowed; expected the shape of q, {:?}, or (k,) + that shape",
                 a.shape(),
                 q.shape()
             )));
         }
-        let shape = q.shape().to_vec();
+        let shape = a.shape().to_vec();
         let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
         let (out, count) = detached(py, || {
             let mut out = ArrayD::<f64>::zeros(IxDyn(&shape));
-            let count = self.core.contract(qs, as_, out.as_slice_mut().expect("fresh array"))?;
+            let count = self.core.contract_many(qs, as_, out.as_slice_mut().expect("fresh array"))?;
             Ok::<_, ClosureError>((out, count))
         })?;
         Ok((out.into_pyarray(py), count))

@@ -77,8 +77,22 @@ def contract(Q, A, return_projected: bool = False):
 
 
 def contract_fields(q6: np.ndarray, a6: np.ndarray):
-    """``S_B(Q):A`` on structure-of-arrays fields ``(6, ...)`` (order xx, xy, xz, yy, yz, zz), as the
-    time step stores them. Returns ``(B6, projected)``."""
+    """``S_B(Q):A`` on structure-of-arrays fields, as the time step stores them.
+
+    Parameters
+    ----------
+    q6 : ndarray, shape (6, ...), float64, C-contiguous
+        Q in the component order xx, xy, xz, yy, yz, zz (e.g. a ``(6, n, n, n)`` grid field).
+    a6 : ndarray, shape (6, ...) or (k, 6, ...), float64, C-contiguous
+        One or ``k`` stacked tensor fields; stacking shares the eigen-decomposition and the table
+        evaluation of each point between them.
+
+    Returns
+    -------
+    b6 : ndarray, shape of ``a6``
+    projected : int
+        Number of points whose Q was infeasible beyond :data:`TOLERANCE` and was projected.
+    """
     return engine_closure().contract(q6, a6)
 
 
