@@ -170,3 +170,10 @@ def test_stacked_fields_equal_separate_contractions():
         a[:, cols, rows] = a6[k].reshape(6, -1).T
         b = closure.contract(q, a)
         assert np.abs(b[:, rows, cols].T.reshape(6, 4, 4, 4) - one).max() <= 1e-15
+
+
+def test_empty_and_non_finite_input():
+    assert closure.contract(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))).shape == (0, 3, 3)
+    assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)
+    with pytest.raises(ValueError, match="Q: contains non-finite"):
+        closure.fourth_moment(np.full((3, 3), np.nan))

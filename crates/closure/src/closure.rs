@@ -57,7 +57,9 @@ impl BinghamClosure {
     fn frame(&self, q: &[f64; 6]) -> (Eigen, bool) {
         let mut e = sym_eigen(q);
         let v = e.values;
-        let infeasible = v[2] < -self.tolerance || (v[0] + v[1] + v[2] - 1.0).abs() > self.tolerance;
+        // Written so that a non-finite Q also counts (its result is non-finite).
+        let feasible = v[2] >= -self.tolerance && (v[0] + v[1] + v[2] - 1.0).abs() <= self.tolerance;
+        let infeasible = !feasible;
         e.values = project_simplex(v);
         (e, infeasible)
     }
@@ -103,10 +105,13 @@ impl BinghamClosure {
     /// table are evaluated once per point for all of them. Returns the number of projected Q.
     pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let m = q.len() / 6;
-        if q.len() != 6 * m || m == 0 {
-            return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m.max(1), points: m });
+        if q.len() != 6 * m {
+            return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m, points: m });
         }
-        let k = a.len() / (6 * m);
+        if m == 0 && a.is_empty() && out.is_empty() {
+            return Ok(0);
+        }
+        let k = a.len() / (6 * m.max(1));
         if a.len() != 6 * m * k || k == 0 {
             return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
         }
@@ -312,6 +317,15 @@ mod tests {
             c.contract(&q, &a[6 * m * f..6 * m * (f + 1)], &mut one).unwrap();
             assert_eq!(&both[6 * m * f..6 * m * (f + 1)], &one[..]);
         }
+    }
+
+    #[test]
+    fn non_finite_q_is_counted() {
+        let c = closure();
+        let mut q = rotated([0.5, 0.3, 0.2], 0.1);
+        q[1] = f64::NAN;
+        let (b, bad) = c.contract_point(&q, &[1.0; 6]);
+        assert!(bad && b.iter().all(|x| x.is_nan()));
     }
 
     #[test]

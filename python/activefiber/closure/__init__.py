@@ -35,6 +35,8 @@ def _sym_soa(name: str, x) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.ndim < 2 or x.shape[-2:] != (3, 3):
         raise ValueError(f"{name}: shape {x.shape} is not allowed; expected (..., 3, 3)")
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name}: contains non-finite values (NaN or inf); expected finite tensors")
     asym = np.abs(x - np.swapaxes(x, -1, -2)).max(initial=0.0)
     scale = max(1.0, np.abs(x).max(initial=0.0))
     if not asym <= 1e-12 * scale:
