@@ -54,6 +54,27 @@ def random_q_field(rng, n):
     return q6, a6, q, a
 
 
+def smooth_q_field(n):
+    """A (6, n, n, n) field of feasible Q varying smoothly over the periodic box (neighbouring
+    points share table patches, as in a resolved simulation)."""
+    from activefiber.closure.table import from_square
+
+    x = 2 * np.pi * np.arange(n) / n
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    r = 0.5 + 0.49 * np.sin(X) * np.cos(Y)
+    s = 0.5 + 0.5 * np.sin(Z + X)
+    mu = np.stack(from_square(r.ravel(), s.ravel()), 1)
+    axis = np.stack([np.cos(Y), np.sin(Y) * np.cos(Z), np.sin(Y) * np.sin(Z)], -1).reshape(-1, 3)
+    ang = (X + 0.5 * Z).ravel()
+    k = np.zeros((axis.shape[0], 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k = k - np.swapaxes(k, 1, 2)
+    rot = np.eye(3) + np.sin(ang)[:, None, None] * k + (1 - np.cos(ang))[:, None, None] * (k @ k)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    return np.ascontiguousarray(q[:, rows, cols].T.reshape(6, n, n, n))
+
+
 def best_time(f, repeat):
     """Best wall time and best process CPU time of `repeat` calls (CPU time is robust to other
     processes on a shared machine for 1-thread runs; wall time is what a step sees)."""
@@ -116,7 +137,8 @@ def main() -> None:
 
     core = engine(shipped)
     a2 = np.ascontiguousarray(np.stack([a6, a6[::-1]]))
-    through, pair = {}, {}
+    through, pair, smooth = {}, {}, {}
+    q6s = smooth_q_field(N)
     for threads in (1, 2):
         activefiber.set_num_threads(threads)
         core.contract(q6, a6)
@@ -124,6 +146,8 @@ def main() -> None:
         through[threads] = (m / wall / 1e6, cpu / wall)
         wall, cpu = best_time(lambda: core.contract(q6, a2), 5)
         pair[threads] = (2 * m / wall / 1e6, cpu / wall)
+        wall, cpu = best_time(lambda: core.contract(q6s, a6), 10)
+        smooth[threads] = (m / wall / 1e6, cpu / wall)
     # Accuracy of the engine against the NumPy reference on the same field (same table).
     b6, _ = core.contract(q6, a6)
     ref = numpy_contract(shipped, q[:4096], a[:4096])
@@ -155,16 +179,21 @@ def main() -> None:
         "",
         f"## Throughput of `contract` on {N}³ points, shipped table",
         "",
-        "| threads | A fields per Q | M contractions / s (wall) | CPU time / wall time |",
-        "|---:|---:|---:|---:|",
-        f"| 1 | 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
-        f"| 2 | 1 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
-        f"| 1 | 2 (stacked, as the time step uses it) | {pair[1][0]:.2f} | {pair[1][1]:.2f} |",
-        f"| 2 | 2 (stacked) | {pair[2][0]:.2f} | {pair[2][1]:.2f} |",
+        "| threads | Q field | A fields per Q | M contractions / s (wall) | CPU time / wall time |",
+        "|---:|---|---:|---:|---:|",
+        f"| 1 | random per point | 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
+        f"| 2 | random per point | 1 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
+        f"| 1 | random per point | 2 (stacked, as the time step uses it) | {pair[1][0]:.2f} | {pair[1][1]:.2f} |",
+        f"| 2 | random per point | 2 (stacked) | {pair[2][0]:.2f} | {pair[2][1]:.2f} |",
+        f"| 1 | smooth over the box | 1 | {smooth[1][0]:.2f} | {smooth[1][1]:.2f} |",
+        f"| 2 | smooth over the box | 1 | {smooth[2][0]:.2f} | {smooth[2][1]:.2f} |",
         "",
         f"Target 20 M/s on 2 threads at max error 1e-10: "
         f"{'met' if through[2][0] >= 20 else 'not met'} ({through[2][0]:.1f} M/s wall).",
         f"Engine vs NumPy reference on the same points: max difference {dev:.1e}.",
+        "CPU time / wall time well below the thread count means the other core was busy with other "
+        "processes (shared machine). Per-stage cost: `cargo run --release -p activefiber-closure "
+        "--example timing`.",
         "",
     ]
     text = "\n".join(lines)

@@ -59,4 +59,11 @@ fn main() {
         });
         println!("ns/point, 1 thread: eigen {t_eig:.1}, table {t_tab:.1}, contract {t_all:.1} ({acc:.1})");
     });
+    let pool2 = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    pool2.install(|| {
+        let t2 = best(&mut || {
+            closure.contract(&q, &a, &mut out).unwrap();
+        });
+        println!("ns/point, 2 threads: contract {t2:.1}");
+    });
 }

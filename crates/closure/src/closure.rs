@@ -199,17 +199,16 @@ fn contract_frame(e: &Eigen, s: &[[f64; 3]; 3], a: &[f64; 6]) -> [f64; 6] {
     let b01 = 2.0 * s[0][1] * a01;
     let b02 = 2.0 * s[0][2] * a02;
     let b12 = 2.0 * s[1][2] * a12;
-    // B = R B' Rᵀ: B_ij = Σ_kl v_k[i] B'_kl v_l[j].
+    // B = R B' Rᵀ: first C = B' Rᵀ (row k of C is Σ_l B'_kl v_l), then B_ij = Σ_k v_k[i] C_kj.
+    let row = |d: f64, x: f64, y: f64, vx: [f64; 3], vy: [f64; 3], vd: [f64; 3]| {
+        [d * vd[0] + x * vx[0] + y * vy[0], d * vd[1] + x * vx[1] + y * vy[1], d * vd[2] + x * vx[2] + y * vy[2]]
+    };
+    let c0 = row(b00, b01, b02, v[1], v[2], v[0]);
+    let c1 = row(b11, b01, b12, v[0], v[2], v[1]);
+    let c2 = row(b22, b02, b12, v[0], v[1], v[2]);
     let mut out = [0.0; 6];
     for (c, &(i, j)) in PAIRS.iter().enumerate() {
-        let (x0, x1, x2) = (v[0][i], v[1][i], v[2][i]);
-        let (y0, y1, y2) = (v[0][j], v[1][j], v[2][j]);
-        out[c] = b00 * x0 * y0
-            + b11 * x1 * y1
-            + b22 * x2 * y2
-            + b01 * (x0 * y1 + x1 * y0)
-            + b02 * (x0 * y2 + x2 * y0)
-            + b12 * (x1 * y2 + x2 * y1);
+        out[c] = v[0][i] * c0[j] + v[1][i] * c1[j] + v[2][i] * c2[j];
     }
     out
 }

@@ -56,6 +56,8 @@ const LOOKUP: usize = 4096;
 #[derive(Debug, Clone)]
 struct Axis {
     breaks: Vec<f64>,
+    /// `2 / (breaks[i + 1] - breaks[i])`, so the lookup needs no division.
+    scale: Vec<f64>,
     /// `first[c]`: the patch containing `c / LOOKUP`.
     first: Vec<u32>,
 }
@@ -69,7 +71,8 @@ impl Axis {
                 (breaks.partition_point(|&v| v <= x).clamp(1, last + 1) - 1) as u32
             })
             .collect();
-        Axis { breaks: breaks.to_vec(), first }
+        let scale = breaks.windows(2).map(|w| 2.0 / (w[1] - w[0])).collect();
+        Axis { breaks: breaks.to_vec(), scale, first }
     }
 
     fn patches(&self) -> usize {
@@ -85,8 +88,7 @@ impl Axis {
         while i < last && x >= self.breaks[i + 1] {
             i += 1;
         }
-        let (lo, hi) = (self.breaks[i], self.breaks[i + 1]);
-        (i, ((2.0 * x - lo - hi) / (hi - lo)).clamp(-1.0, 1.0))
+        (i, ((x - self.breaks[i]) * self.scale[i] - 1.0).clamp(-1.0, 1.0))
     }
 }
 
