@@ -3,7 +3,10 @@
 The Bingham distribution on the unit sphere, ``ψ(p) ∝ exp(λ1 p1² + λ2 p2² + λ3 p3²)`` in the
 eigenframe of ``Q = <pp>``, is fixed by the eigenvalues ``μ1 ≥ μ2 ≥ μ3`` (sum 1) of Q. The
 exponents are found by Newton's method (``λ3 = 0``; the Jacobian is the covariance of ``p_i²``) and
-the fourth moments ``S_iijj = <p_i² p_j²>`` follow from the same quadrature.
+the fourth moments ``S_iijj = <p_i² p_j²>`` follow from the same quadrature. Newton works in
+``(κ, λ2) = (λ1 - λ2, λ2)`` on the residuals ``(μ1 - μ2, μ3)``: near ``μ3 = 0`` both exponents are
+huge (``~ 1/(2 μ3)``) while κ stays moderate, and S depends on κ at full sensitivity, so κ must not be
+formed as a difference of two large numbers.
 
 Quadrature: polar axis along the first eigenvector, ``t = p1 = cos θ``, ``p2 = sin θ cos φ``,
 ``p3 = sin θ sin φ``. The azimuthal integrals are done analytically,
@@ -12,7 +15,8 @@ Quadrature: polar axis along the first eigenvector, ``t = p1 = cos θ``, ``p2 = 
 integrand in ``u = 1 - t`` with a boundary layer at ``u = 0`` whose width is ``1 / (2 (λ1 - λ2))``
 (prolate peak) or ``1 / λ2`` (girdle through the pole). It is integrated with Gauss–Legendre panels
 graded geometrically towards ``u = 0``, the finest panel below a fifth of the narrowest width, so
-the rule resolves every peak width the exponents produce (tested up to ``λ ~ 1e6``).
+the rule resolves every peak width the exponents produce. Self-consistency (halving the panels and
+raising the order) holds to ~3e-13 in S up to ``λ ~ 1e6`` (``μ3 ~ 3e-7``).
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ def _moments(kappa, lam2):
 
 
 def _moments_rule(kappa, lam2, finest):
-    """Second and fourth moments for exponents ``(λ1, λ2, 0)``, arrays of shape ``(m,)``.
+    """Moments for exponents ``(λ2 + κ, λ2, 0)`` on the panel rule with finest panel ``finest``.
 
     Returns ``m2`` of shape ``(m, 3)`` (``<p_i²>``) and ``m4`` of shape ``(m, 3, 3)``
     (``<p_i² p_j²>``).
@@ -91,7 +95,7 @@ def _moments_rule(kappa, lam2, finest):
 
 
 def _solve_kappa(mu1, mu2, tol: float = 2e-16, max_iter: int = 100):
-    """Newton for ``(κ, λ2) = (λ1 - λ2, λ2)`` matching ``<p1²> = μ1``, ``<p2²> = μ2``; (m, 2)."""
+    """Newton for ``(κ, λ2) = (λ1 - λ2, λ2)`` matching ``μ1 - μ2`` and ``μ3``; returns (m, 2)."""
     mu1 = np.atleast_1d(np.asarray(mu1, float))
     mu2 = np.atleast_1d(np.asarray(mu2, float))
     mu3 = 1.0 - mu1 - mu2
