@@ -177,3 +177,24 @@ def test_empty_and_non_finite_input():
     assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)
     with pytest.raises(ValueError, match="Q: contains non-finite"):
         closure.fourth_moment(np.full((3, 3), np.nan))
+
+
+def test_result_independent_of_thread_count():
+    import activefiber
+
+    rng = np.random.default_rng(29)
+    q6 = np.zeros((6, 20, 20, 20))
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 8000), axis=1)
+    q6[0], q6[3], q6[5] = (mu[:, k].reshape(20, 20, 20) for k in range(3))
+    q6[5, 0, 0, :4] -= 0.5  # four infeasible points
+    a6 = rng.normal(size=(6, 20, 20, 20))
+    before = activefiber.get_num_threads()
+    try:
+        activefiber.set_num_threads(1)
+        one = closure.contract_fields(q6, a6)
+        activefiber.set_num_threads(2)
+        two = closure.contract_fields(q6, a6)
+    finally:
+        activefiber.set_num_threads(before)
+    assert one[1] == two[1] == 4
+    assert np.array_equal(one[0], two[0])
