@@ -150,3 +150,51 @@ def test_shipped_table_records_format_and_accuracy():
     t = table.Table.load()
     assert t.metadata["format_version"] == table.FORMAT_VERSION
     assert t.metadata["max_error_S"] <= 1e-10
+
+
+def test_stacked_fields_equal_separate_contractions():
+    rng = np.random.default_rng(23)
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 64), axis=1)
+    rot = rotations(rng, 64)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, 4, 4, 4))
+    a6 = rng.normal(size=(2, 6, 4, 4, 4))
+    both, projected = closure.contract_fields(q6, a6)
+    assert projected == 0 and both.shape == a6.shape
+    for k in range(2):
+        one, _ = closure.contract_fields(q6, np.ascontiguousarray(a6[k]))
+        assert np.array_equal(both[k], one)
+        a = np.zeros((64, 3, 3))
+        a[:, rows, cols] = a6[k].reshape(6, -1).T
+        a[:, cols, rows] = a6[k].reshape(6, -1).T
+        b = closure.contract(q, a)
+        assert np.abs(b[:, rows, cols].T.reshape(6, 4, 4, 4) - one).max() <= 1e-15
+
+
+def test_empty_and_non_finite_input():
+    assert closure.contract(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))).shape == (0, 3, 3)
+    assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)
+    with pytest.raises(ValueError, match="Q: contains non-finite"):
+        closure.fourth_moment(np.full((3, 3), np.nan))
+
+
+def test_result_independent_of_thread_count():
+    import activefiber
+
+    rng = np.random.default_rng(29)
+    q6 = np.zeros((6, 20, 20, 20))
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 8000), axis=1)
+    q6[0], q6[3], q6[5] = (mu[:, k].reshape(20, 20, 20) for k in range(3))
+    q6[5, 0, 0, :4] -= 0.5  # four infeasible points
+    a6 = rng.normal(size=(6, 20, 20, 20))
+    before = activefiber.get_num_threads()
+    try:
+        activefiber.set_num_threads(1)
+        one = closure.contract_fields(q6, a6)
+        activefiber.set_num_threads(2)
+        two = closure.contract_fields(q6, a6)
+    finally:
+        activefiber.set_num_threads(before)
+    assert one[1] == two[1] == 4
+    assert np.array_equal(one[0], two[0])

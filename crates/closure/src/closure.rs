@@ -25,12 +25,13 @@ pub struct BinghamClosure {
 /// Euclidean projection of descending `mu` onto the simplex `{μ ≥ 0, Σμ = 1}` (order kept).
 #[inline]
 fn project_simplex(mu: [f64; 3]) -> [f64; 3] {
+    const INV: [f64; 3] = [1.0, 0.5, 1.0 / 3.0];
     let mut cum = 0.0;
     let mut theta = 0.0;
-    for (j, &m) in mu.iter().enumerate() {
-        cum += m;
-        let t = (cum - 1.0) / (j as f64 + 1.0);
-        if m - t > 0.0 {
+    for j in 0..3 {
+        cum += mu[j];
+        let t = (cum - 1.0) * INV[j];
+        if mu[j] - t > 0.0 {
             theta = t;
         }
     }
@@ -56,7 +57,9 @@ impl BinghamClosure {
     fn frame(&self, q: &[f64; 6]) -> (Eigen, bool) {
         let mut e = sym_eigen(q);
         let v = e.values;
-        let infeasible = v[2] < -self.tolerance || (v[0] + v[1] + v[2] - 1.0).abs() > self.tolerance;
+        // Written so that a non-finite Q also counts (its result is non-finite).
+        let feasible = v[2] >= -self.tolerance && (v[0] + v[1] + v[2] - 1.0).abs() <= self.tolerance;
+        let infeasible = !feasible;
         e.values = project_simplex(v);
         (e, infeasible)
     }
@@ -94,40 +97,49 @@ impl BinghamClosure {
     /// components of `m` values each (component-major). Parallel over points; returns the
     /// number of infeasible Q that were projected.
     pub fn contract(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
+        self.contract_many(q, a, out)
+    }
+
+    /// `out_k = S_B(Q):A_k` for `K >= 1` tensor fields sharing one Q field (the time step needs
+    /// two): `a` and `out` hold `K` stacked `(6, m)` fields, so the eigen-decomposition and the
+    /// table are evaluated once per point for all of them. Returns the number of projected Q.
+    pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let m = q.len() / 6;
-        for (name, len) in [("q", q.len()), ("a", a.len()), ("out", out.len())] {
-            if len != 6 * m || (name != "q" && len != q.len()) {
-                return Err(ClosureError::Length { name, got: len, expected: 6 * m, points: m });
-            }
+        if q.len() != 6 * m {
+            return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m, points: m });
         }
-        let (o0, rest) = out.split_at_mut(m);
-        let (o1, rest) = rest.split_at_mut(m);
-        let (o2, rest) = rest.split_at_mut(m);
-        let (o3, rest) = rest.split_at_mut(m);
-        let (o4, o5) = rest.split_at_mut(m);
-        let count = o0
-            .par_chunks_mut(CHUNK)
-            .zip(o1.par_chunks_mut(CHUNK))
-            .zip(o2.par_chunks_mut(CHUNK))
-            .zip(o3.par_chunks_mut(CHUNK))
-            .zip(o4.par_chunks_mut(CHUNK))
-            .zip(o5.par_chunks_mut(CHUNK))
-            .enumerate()
-            .map(|(chunk, (((((c0, c1), c2), c3), c4), c5))| {
-                let start = chunk * CHUNK;
+        if m == 0 && a.is_empty() && out.is_empty() {
+            return Ok(0);
+        }
+        let k = a.len() / (6 * m.max(1));
+        if a.len() != 6 * m * k || k == 0 {
+            return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
+        }
+        if out.len() != a.len() {
+            return Err(ClosureError::Length { name: "out", got: out.len(), expected: a.len(), points: m });
+        }
+        let dst = SharedOut(out.as_mut_ptr());
+        let chunks = m.div_ceil(CHUNK);
+        let count = (0..chunks)
+            .into_par_iter()
+            .map(|chunk| {
+                let dst = &dst;
                 let mut projected = 0usize;
-                for t in 0..c0.len() {
-                    let p = start + t;
+                for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(m) {
                     let qp = [q[p], q[m + p], q[2 * m + p], q[3 * m + p], q[4 * m + p], q[5 * m + p]];
-                    let ap = [a[p], a[m + p], a[2 * m + p], a[3 * m + p], a[4 * m + p], a[5 * m + p]];
-                    let (b, bad) = self.contract_point(&qp, &ap);
+                    let (e, bad) = self.frame(&qp);
+                    let s = self.table.moments(e.values);
                     projected += bad as usize;
-                    c0[t] = b[0];
-                    c1[t] = b[1];
-                    c2[t] = b[2];
-                    c3[t] = b[3];
-                    c4[t] = b[4];
-                    c5[t] = b[5];
+                    for f in 0..k {
+                        let base = 6 * m * f + p;
+                        let ap = [a[base], a[base + m], a[base + 2 * m], a[base + 3 * m], a[base + 4 * m], a[base + 5 * m]];
+                        let b = contract_frame(&e, &s, &ap);
+                        for (c, &bc) in b.iter().enumerate() {
+                            // SAFETY: index < out.len() (checked above); every chunk writes only
+                            // the points of its own range, so the writes of tasks are disjoint.
+                            unsafe { *dst.0.add(base + c * m) = bc };
+                        }
+                    }
                 }
                 projected
             })
@@ -159,6 +171,11 @@ impl BinghamClosure {
     }
 }
 
+/// The output pointer shared by the tasks of one call, which write disjoint points.
+struct SharedOut(*mut f64);
+// SAFETY: the tasks write disjoint indices (see `contract_many`) and the call outlives them.
+unsafe impl Sync for SharedOut {}
+
 /// Contract in the eigenframe of `e` with moments `s` and rotate back.
 #[inline(always)]
 fn contract_frame(e: &Eigen, s: &[[f64; 3]; 3], a: &[f64; 6]) -> [f64; 6] {
@@ -182,17 +199,16 @@ fn contract_frame(e: &Eigen, s: &[[f64; 3]; 3], a: &[f64; 6]) -> [f64; 6] {
     let b01 = 2.0 * s[0][1] * a01;
     let b02 = 2.0 * s[0][2] * a02;
     let b12 = 2.0 * s[1][2] * a12;
-    // B = R B' Rᵀ: B_ij = Σ_kl v_k[i] B'_kl v_l[j].
+    // B = R B' Rᵀ: first C = B' Rᵀ (row k of C is Σ_l B'_kl v_l), then B_ij = Σ_k v_k[i] C_kj.
+    let row = |d: f64, x: f64, y: f64, vx: [f64; 3], vy: [f64; 3], vd: [f64; 3]| {
+        [d * vd[0] + x * vx[0] + y * vy[0], d * vd[1] + x * vx[1] + y * vy[1], d * vd[2] + x * vx[2] + y * vy[2]]
+    };
+    let c0 = row(b00, b01, b02, v[1], v[2], v[0]);
+    let c1 = row(b11, b01, b12, v[0], v[2], v[1]);
+    let c2 = row(b22, b02, b12, v[0], v[1], v[2]);
     let mut out = [0.0; 6];
     for (c, &(i, j)) in PAIRS.iter().enumerate() {
-        let (x0, x1, x2) = (v[0][i], v[1][i], v[2][i]);
-        let (y0, y1, y2) = (v[0][j], v[1][j], v[2][j]);
-        out[c] = b00 * x0 * y0
-            + b11 * x1 * y1
-            + b22 * x2 * y2
-            + b01 * (x0 * y1 + x1 * y0)
-            + b02 * (x0 * y2 + x2 * y0)
-            + b12 * (x1 * y2 + x2 * y1);
+        out[c] = v[0][i] * c0[j] + v[1][i] * c1[j] + v[2][i] * c2[j];
     }
     out
 }
@@ -277,6 +293,38 @@ mod tests {
         for k in 0..6 {
             assert!((b[k] - p[k]).abs() < 1e-15);
         }
+    }
+
+    #[test]
+    fn contract_many_equals_separate_contractions() {
+        let c = closure();
+        let m = 3000; // more than one chunk
+        let mut q = vec![0.0; 6 * m];
+        let mut a = vec![0.0; 12 * m];
+        for p in 0..m {
+            let qp = rotated([0.5, 0.3, 0.2], p as f64 * 1e-3);
+            for k in 0..6 {
+                q[k * m + p] = qp[k];
+                a[k * m + p] = (p + k) as f64 * 1e-3;
+                a[6 * m + k * m + p] = ((p * k) % 7) as f64;
+            }
+        }
+        let mut both = vec![0.0; 12 * m];
+        c.contract_many(&q, &a, &mut both).unwrap();
+        let mut one = vec![0.0; 6 * m];
+        for f in 0..2 {
+            c.contract(&q, &a[6 * m * f..6 * m * (f + 1)], &mut one).unwrap();
+            assert_eq!(&both[6 * m * f..6 * m * (f + 1)], &one[..]);
+        }
+    }
+
+    #[test]
+    fn non_finite_q_is_counted() {
+        let c = closure();
+        let mut q = rotated([0.5, 0.3, 0.2], 0.1);
+        q[1] = f64::NAN;
+        let (b, bad) = c.contract_point(&q, &[1.0; 6]);
+        assert!(bad && b.iter().all(|x| x.is_nan()));
     }
 
     #[test]

@@ -35,6 +35,8 @@ def _sym_soa(name: str, x) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.ndim < 2 or x.shape[-2:] != (3, 3):
         raise ValueError(f"{name}: shape {x.shape} is not allowed; expected (..., 3, 3)")
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name}: contains non-finite values (NaN or inf); expected finite tensors")
     asym = np.abs(x - np.swapaxes(x, -1, -2)).max(initial=0.0)
     scale = max(1.0, np.abs(x).max(initial=0.0))
     if not asym <= 1e-12 * scale:
@@ -77,8 +79,22 @@ def contract(Q, A, return_projected: bool = False):
 
 
 def contract_fields(q6: np.ndarray, a6: np.ndarray):
-    """``S_B(Q):A`` on structure-of-arrays fields ``(6, ...)`` (order xx, xy, xz, yy, yz, zz), as the
-    time step stores them. Returns ``(B6, projected)``."""
+    """``S_B(Q):A`` on structure-of-arrays fields, as the time step stores them.
+
+    Parameters
+    ----------
+    q6 : ndarray, shape (6, ...), float64, C-contiguous
+        Q in the component order xx, xy, xz, yy, yz, zz (e.g. a ``(6, n, n, n)`` grid field).
+    a6 : ndarray, shape (6, ...) or (k, 6, ...), float64, C-contiguous
+        One or ``k`` stacked tensor fields; stacking shares the eigen-decomposition and the table
+        evaluation of each point between them.
+
+    Returns
+    -------
+    b6 : ndarray, shape of ``a6``
+    projected : int
+        Number of points whose Q was infeasible beyond :data:`TOLERANCE` and was projected.
+    """
     return engine_closure().contract(q6, a6)
 
 
