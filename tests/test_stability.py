@@ -474,3 +474,17 @@ def test_cli_stability_rejects_bad_parameters(capsys):
 
     assert main(["stability", "--beta", "0.1", "--D-R", "-0.01"]) == 2
     assert "D_R must be finite and >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("beta,D_R", [(0.1, 0.01), (0.2, 0.001), (1.0, 0.04)])
+def test_equilibrium_is_fixed_point_with_the_shipped_bingham_closure(beta, D_R):
+    # The same fixed point with S_B evaluated by activefiber.closure (the fitted table, as the
+    # simulator uses it) instead of the exact moments of Ψ_0.
+    from activefiber import closure
+
+    zz = np.outer(Z, Z)
+    q0, s0, _ = st.equilibrium_moments(st.xi_of(beta, D_R))
+    s_fit = closure.contract(q0, zz)
+    np.testing.assert_allclose(s_fit, s0[..., 2, 2], atol=1e-10)
+    residual = beta * (zz @ q0 + q0 @ zz - 2 * s_fit) - 6 * D_R * (q0 - np.eye(3) / 3)
+    assert np.abs(residual).max() < 1e-9 * (abs(beta) + 6 * D_R)
