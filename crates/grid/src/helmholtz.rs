@@ -36,21 +36,45 @@ impl HelmholtzSolver {
         if g.is_empty() || g.len() % size != 0 || phi.len() != g.len() {
             return Err(GridError::Shape { name: "g", got: vec![g.len()], expected: vec![size] });
         }
-        let n = self.grid.n();
-        let m = self.fft.half();
-        let scale = 1.0 / size as f64;
         for (src, dst) in g.chunks(size).zip(phi.chunks_mut(size)) {
             self.fft.forward(src, &mut self.spec);
-            let sym = &self.sym;
-            self.spec.par_chunks_mut(n * m).enumerate().for_each(|(i, plane)| {
-                for j in 0..n {
-                    for k in 0..m {
-                        plane[j * m + k] *= scale / (1.0 + kappa * sym.neg_laplacian(i, j, k));
-                    }
-                }
-            });
-            self.fft.inverse(&mut self.spec, dst);
+            self.finish(kappa, dst);
         }
         Ok(())
+    }
+
+    /// The spectrum a [`HelmholtzSolver::solve_spectral`] starts from: the unnormalized forward
+    /// transform ([`Fft3::forward`] layout) of one right side.
+    pub fn spectrum_mut(&mut self) -> &mut [Complex] {
+        &mut self.spec
+    }
+
+    /// Finish the solve of one field from the spectrum written into
+    /// [`HelmholtzSolver::spectrum_mut`] (consumed), without the forward transform.
+    pub fn solve_spectral(&mut self, kappa: f64, phi: &mut [f64]) -> Result<(), GridError> {
+        if !(kappa.is_finite() && kappa >= 0.0) {
+            return Err(GridError::BadKappa(kappa));
+        }
+        let size = self.grid.size();
+        if phi.len() != size {
+            return Err(GridError::Shape { name: "phi", got: vec![phi.len()], expected: vec![size] });
+        }
+        self.finish(kappa, phi);
+        Ok(())
+    }
+
+    fn finish(&mut self, kappa: f64, dst: &mut [f64]) {
+        let n = self.grid.n();
+        let m = self.fft.half();
+        let scale = 1.0 / self.grid.size() as f64;
+        let sym = &self.sym;
+        self.spec.par_chunks_mut(n * m).enumerate().for_each(|(i, plane)| {
+            for j in 0..n {
+                for k in 0..m {
+                    plane[j * m + k] *= scale / (1.0 + kappa * sym.neg_laplacian(i, j, k));
+                }
+            }
+        });
+        self.fft.inverse(&mut self.spec, dst);
     }
 }

@@ -37,7 +37,6 @@ impl StokesSolver {
     /// face force `f` (3 · n³). Component `d` of `f` and `u` sits on the faces normal to `d`.
     pub fn solve(&mut self, f: &[f64], u: &mut [f64], q: Option<&mut [f64]>) -> Result<(), GridError> {
         let size = self.grid.size();
-        let n = self.grid.n();
         for (name, len) in [("f", f.len()), ("u", u.len())] {
             if len != 3 * size {
                 return Err(GridError::Shape { name, got: vec![len], expected: vec![3 * size] });
@@ -51,6 +50,39 @@ impl StokesSolver {
         for d in 0..3 {
             self.fft.forward(&f[d * size..(d + 1) * size], &mut self.spec[d]);
         }
+        self.finish(u, q);
+        Ok(())
+    }
+
+    /// The three force spectra a [`StokesSolver::solve_spectral`] starts from: component `d` is
+    /// the unnormalized forward transform ([`Fft3::forward`] layout, `n · n · (n/2 + 1)` values)
+    /// of the face force `f_d`. Write them, then call `solve_spectral`.
+    pub fn force_spectra_mut(&mut self) -> &mut [Vec<Complex>; 3] {
+        &mut self.spec
+    }
+
+    /// Finish a solve from force spectra already written into [`StokesSolver::force_spectra_mut`]
+    /// (they are consumed): the same result as [`StokesSolver::solve`] of the force they
+    /// transform, without the forward transforms (for callers that know the spectrum in closed
+    /// form, e.g. of one spread point).
+    pub fn solve_spectral(&mut self, u: &mut [f64], q: Option<&mut [f64]>) -> Result<(), GridError> {
+        let size = self.grid.size();
+        if u.len() != 3 * size {
+            return Err(GridError::Shape { name: "u", got: vec![u.len()], expected: vec![3 * size] });
+        }
+        if let Some(q) = &q {
+            if q.len() != size {
+                return Err(GridError::Shape { name: "q", got: vec![q.len()], expected: vec![size] });
+            }
+        }
+        self.finish(u, q);
+        Ok(())
+    }
+
+    /// Apply the Stokes symbol to the force spectra and transform back.
+    fn finish(&mut self, u: &mut [f64], q: Option<&mut [f64]>) {
+        let size = self.grid.size();
+        let n = self.grid.n();
         let m = self.fft.half();
         let scale = 1.0 / size as f64;
         let sym = &self.sym;
@@ -89,6 +121,5 @@ impl StokesSolver {
         if let Some(q) = q {
             self.fft.inverse(&mut self.pressure, q);
         }
-        Ok(())
     }
 }

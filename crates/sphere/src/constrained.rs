@@ -79,6 +79,12 @@ impl ConstrainedStokes {
 
     /// Face velocity `u` (3 n³) with no slip at the markers for the face force `f` (3 n³).
     pub fn solve(&mut self, f: &[f64], u: &mut [f64]) {
+        self.solve_with_pressure(f, u, None);
+    }
+
+    /// As [`ConstrainedStokes::solve`], also writing the centre pressure `q` (n³) of the final
+    /// periodic solve (the pressure of the constrained flow, zero mean over the box).
+    pub fn solve_with_pressure(&mut self, f: &[f64], u: &mut [f64], q: Option<&mut [f64]>) {
         self.stokes.solve(f, u, None).expect("sizes fixed");
         self.markers.interpolate(u, 3, &mut self.lambda).expect("sizes fixed");
         let dim = self.lambda.len();
@@ -89,7 +95,7 @@ impl ConstrainedStokes {
             *v = -*v;
         }
         self.markers.spread_add(&self.lambda, 3, None, &mut self.rhs).expect("sizes fixed");
-        self.stokes.solve(&self.rhs, u, None).expect("sizes fixed");
+        self.stokes.solve(&self.rhs, u, q).expect("sizes fixed");
     }
 }
 

@@ -11,6 +11,7 @@
 
 mod cache;
 mod constrained;
+mod domain;
 mod error;
 mod markers;
 mod mobility;
@@ -18,7 +19,8 @@ mod spd;
 
 pub use cache::{default_dir, CacheKey, FactorCache, Lookup};
 pub use constrained::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
+pub use domain::{available_memory, factor_key, matrix_bytes, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
 pub use error::SphereError;
-pub use mobility::{form as form_mobility, Operator};
+pub use mobility::{form as form_mobility, form_with as form_mobility_with, Formation, Operator};
 pub use markers::Markers;
 pub use spd::SpdFactor;
