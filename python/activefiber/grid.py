@@ -127,3 +127,114 @@ class PeriodicGrid:
 
     def __repr__(self) -> str:
         return f"PeriodicGrid(n={self.n}, length={self.length})"
+
+
+#: Default marker spacing in grid spacings and default marker inset (docs/sphere.md).
+DEFAULT_MARKER_SPACING_H = 1.5
+DEFAULT_MARKER_INSET_H = -0.45
+
+
+class SphereDomain:
+    """The sphere ``|x| < radius`` in a periodic grid: no-slip Stokes and Dirichlet screened
+    Poisson solves with the boundary conditions imposed at immersed-boundary markers by Lagrange
+    multipliers (Schur complement, DESIGN.md 2.3). Plain IB: first order near the wall.
+
+    The mobility matrices are formed and Cholesky-factored on first use (Stokes: ``3Nb × 3Nb``;
+    Helmholtz: ``Nb × Nb``, one per κ shared by all fields), and cached on disk when
+    ``cache_dir`` is given. See docs/sphere.md for the accuracy, cost and default choices.
+
+    Parameters
+    ----------
+    grid : PeriodicGrid
+        The box; the sphere plus the kernel support must fit inside it.
+    radius : float
+        Sphere radius.
+    marker_spacing : float, optional
+        Marker spacing (length), in ``(0, 4h]``; default ``1.5 h``.
+    kernel : str
+        ``"bkp6"`` (default) or ``"peskin4"``.
+    cache_dir : str or Path, optional
+        Folder of cached factors (reused across runs, rebuilt if corrupt or mismatched).
+    inset : float
+        Markers sit on the radius ``radius - inset h`` (``inset`` in grid spacings, ``[-2, 2]``;
+        negative puts the markers outside the radius).
+    tikhonov : float
+        Diagonal shift relative to the mean diagonal of each mobility matrix (default 0).
+
+    Raises
+    ------
+    ValueError
+        Bad spacing, a sphere that does not fit, or a scene whose matrices would exceed the
+        available memory (the message gives the bytes), all before any matrix is formed.
+    """
+
+    def __init__(self, grid: PeriodicGrid, radius: float = 1.0, marker_spacing: float | None = None, kernel: str = "bkp6", cache_dir=None, inset: float = DEFAULT_MARKER_INSET_H, tikhonov: float = 0.0):
+        if not isinstance(grid, PeriodicGrid):
+            raise ValueError(f"grid = {grid!r} is not allowed: expected an activefiber.grid.PeriodicGrid")
+        if marker_spacing is None:
+            marker_spacing = DEFAULT_MARKER_SPACING_H * grid.h
+        self.grid = grid
+        self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))
+
+    @property
+    def markers(self) -> np.ndarray:
+        """Marker positions, shape ``(Nb, 3)``."""
+        return self._core.markers
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Outward unit normals at the markers, shape ``(Nb, 3)``."""
+        return self._core.normals
+
+    @property
+    def info(self) -> dict:
+        """``nb``, ``marker_spacing``, ``marker_radius``, ``stokes`` (``None`` until built) and
+        ``helmholtz`` (by κ), each factor as ``dim``, ``condition`` (1-norm estimate),
+        ``shift``, ``seconds`` (formation + factorization, or cache load), ``bytes``,
+        ``from_cache`` and ``cache_note`` (why a cache file was rejected)."""
+        return self._core.info()
+
+    def prepare(self, kappas=()) -> None:
+        """Build (or load) the Stokes factor and the Helmholtz factor of every κ in ``kappas``."""
+        self._core.prepare_stokes()
+        for kappa in kappas:
+            self._core.prepare_helmholtz(float(kappa))
+
+    def solve_stokes(self, f: np.ndarray):
+        """Solve ``-Δu + ∇q + BΛ = f``, ``∇·u = 0``, ``B*u = 0`` (no slip at the markers).
+
+        Parameters
+        ----------
+        f : ndarray, shape (3, n, n, n), float64
+            Face force density.
+
+        Returns
+        -------
+        u : ndarray, shape (3, n, n, n)
+            Face velocity, zero at the markers to round-off.
+        q : ndarray, shape (n, n, n)
+            Centre pressure of the final periodic solve (zero mean over the box).
+        """
+        return self._core.solve_stokes(f)
+
+    def solve_helmholtz(self, g: np.ndarray, kappa: float, boundary_values: np.ndarray) -> np.ndarray:
+        """Solve ``(I - κΔ)φ + BΛ = g`` with ``B*φ = boundary_values`` at the markers.
+
+        Parameters
+        ----------
+        g : ndarray, shape (n, n, n) or (c, n, n, n), float64
+            Right sides at the cell centres (outside the sphere: whatever extension the caller
+            keeps there, e.g. the boundary values extended radially).
+        kappa : float
+            Screening coefficient ``>= 0``; one factor is built and kept per κ.
+        boundary_values : ndarray, shape (Nb,) or (Nb, c)
+            Values at the markers, one column per field.
+
+        Returns
+        -------
+        ndarray, the shape of ``g``
+        """
+        return self._core.solve_helmholtz(g, float(kappa), boundary_values)
+
+    def __repr__(self) -> str:
+        return f"SphereDomain(n={self.grid.n}, nb={len(self.markers)})"

@@ -13,6 +13,7 @@ mod errors;
 mod fiber;
 mod grid;
 mod ib;
+mod sphere;
 mod threads;
 
 #[pymodule]
@@ -22,5 +23,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     grid::register(m)?;
     ib::register(m)?;
     fiber::register(m)?;
+    sphere::register(m)?;
     Ok(())
 }

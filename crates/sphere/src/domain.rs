@@ -10,7 +10,7 @@ use std::path::PathBuf;
 /// Default marker spacing in units of h (chosen from benchmarks/results/sphere.md, docs/sphere.md).
 pub const DEFAULT_SPACING_H: f64 = 1.5;
 /// Default inset of the markers below the sphere radius, in units of h (same source).
-pub const DEFAULT_INSET_H: f64 = 0.0;
+pub const DEFAULT_INSET_H: f64 = -0.45;
 /// Largest allowed marker spacing in units of h: beyond it fluid leaks between the markers.
 pub const MAX_SPACING_H: f64 = 4.0;
 
@@ -21,7 +21,7 @@ pub struct DomainOptions {
     pub radius: f64,
     /// Marker spacing in units of h, in `(0, 4]`.
     pub spacing_h: f64,
-    /// Markers sit on the radius `radius - inset_h h`; `inset_h` in `[0, 2]`.
+    /// Markers sit on the radius `radius - inset_h h`; `inset_h` in `[-2, 2]`.
     pub inset_h: f64,
     /// Tikhonov shift relative to the mean diagonal of each mobility matrix.
     pub tikhonov: f64,
@@ -73,16 +73,17 @@ pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> 
     if !(s.is_finite() && s > 0.0 && s <= MAX_SPACING_H) {
         return Err(SphereError::Invalid { name: "marker_spacing", value: format!("{} ({s} h)", s * h), allowed: format!("a spacing in (0, {MAX_SPACING_H} h] = (0, {}]", MAX_SPACING_H * h) });
     }
-    if !(opts.inset_h.is_finite() && (0.0..=2.0).contains(&opts.inset_h)) {
-        return Err(SphereError::Invalid { name: "inset", value: opts.inset_h.to_string(), allowed: "a number of grid spacings in [0, 2]".into() });
+    if !(opts.inset_h.is_finite() && (-2.0..=2.0).contains(&opts.inset_h)) {
+        return Err(SphereError::Invalid { name: "inset", value: opts.inset_h.to_string(), allowed: "a number of grid spacings in [-2, 2] (negative: markers outside the radius)".into() });
     }
     let support = 0.5 * kernel.width() as f64 * h;
     let half = 0.5 * grid.length();
-    if r + support >= half {
+    let outer = r - opts.inset_h.min(0.0) * h;
+    if outer + support >= half {
         return Err(SphereError::Invalid {
             name: "radius",
             value: r.to_string(),
-            allowed: format!("the sphere plus the kernel support ({} = {} h of kernel {}) must fit in the box: radius < {}", support, kernel.width() / 2, kernel.name(), half - support),
+            allowed: format!("the markers (radius {outer}) plus the kernel support ({} = {} h of kernel {}) must fit in the half box {half}", support, kernel.width() / 2, kernel.name()),
         });
     }
     let markers = Markers::with_spacing(r - opts.inset_h * h, s * h)?;

@@ -1,0 +1,147 @@
+"""SphereDomain: no-slip Stokes and Dirichlet Helmholtz in a sphere against analytic interior
+solutions, zero slip at the markers, convergence with n, the factor cache, bad input."""
+
+import numpy as np
+import pytest
+
+from activefiber import _sphere_cases as cases
+from activefiber.grid import DEFAULT_MARKER_INSET_H, PeriodicGrid, SphereDomain
+
+BOX = 3.0
+KAPPA = 0.01
+
+
+def rotating(n, **kw):
+    grid = PeriodicGrid(n, BOX)
+    dom = SphereDomain(grid, **kw)
+    f, exact, inside = cases.rotating_flow(grid)
+    u, q = dom.solve_stokes(f)
+    return grid, dom, u, q, cases.relative_error(u, exact, inside), np.abs(exact).max()
+
+
+def test_rotating_flow_interior_error_decreases_with_n_and_no_slip_at_markers():
+    # markers on the sphere (inset 0): plain IB, first order near the wall
+    errs, hs = [], []
+    for n in (24, 32):
+        grid, dom, u, q, err, umax = rotating(n, inset=0.0)
+        at = grid.interpolate(u, dom.markers, kind="faces")
+        assert np.abs(at).max() < 1e-10 * umax
+        # the exact pressure is constant inside: q of the final solve varies by little there
+        x = grid.nodes("center")
+        qin = q[(x**2).sum(-1) < cases.INTERIOR**2]
+        assert np.ptp(qin) < 0.1 * 10 * np.linalg.norm(cases.OMEGA), np.ptp(qin)
+        errs.append(err)
+        hs.append(grid.h)
+    order = cases.observed_order(hs, errs)
+    print(f"rotating flow, inset 0: interior errors {errs}, observed order {order:.2f}")
+    assert errs[1] < errs[0] and errs[1] < 0.2, errs
+    assert order > 0.7, order
+    # the default inset (markers 0.45 h outside the sphere) removes most of the wall error
+    grid, dom, u, q, err, umax = rotating(32)
+    assert np.abs(grid.interpolate(u, dom.markers, kind="faces")).max() < 1e-10 * umax
+    print(f"rotating flow, default inset: interior error {err}")
+    assert err < 0.01 and err < 0.25 * errs[1], (err, errs)
+
+
+def helmholtz_error(n, **kw):
+    grid = PeriodicGrid(n, BOX)
+    dom = SphereDomain(grid, **kw)
+    g, b, exact, inside = cases.helmholtz(grid, KAPPA, dom.markers)
+    phi = dom.solve_helmholtz(g, KAPPA, b)
+    assert phi.shape == g.shape
+    at = grid.interpolate(phi, dom.markers, kind="center")
+    assert np.abs(at - b).max() < 1e-10
+    return grid, dom, g, b, phi, cases.relative_error(phi, exact, inside)
+
+
+def test_dirichlet_helmholtz_interior_error_decreases_and_boundary_values_hold():
+    errs, hs = [], []
+    for n in (24, 32):
+        grid, dom, g, b, phi, err = helmholtz_error(n, inset=0.0)
+        errs.append(err)
+        hs.append(grid.h)
+    # one field at a time gives the same answer as the stacked solve
+    one = dom.solve_helmholtz(np.ascontiguousarray(g[0]), KAPPA, np.ascontiguousarray(b[:, 0]))
+    assert np.abs(one - phi[0]).max() < 1e-12
+    assert list(dom.info["helmholtz"]) == [KAPPA]
+    order = cases.observed_order(hs, errs)
+    print(f"helmholtz, inset 0: interior errors {errs}, observed order {order:.2f}")
+    assert errs[1] < errs[0] and errs[1] < 0.05, errs
+    assert order > 0.7, order
+    *_, err = helmholtz_error(32)
+    print(f"helmholtz, default inset: interior error {err}")
+    assert err < 0.6 * errs[1], (err, errs)
+
+
+def test_info_reports_sizes_and_conditioning():
+    grid = PeriodicGrid(16, 4.0)
+    dom = SphereDomain(grid, marker_spacing=2.0 * grid.h)
+    assert dom.info["stokes"] is None
+    dom.prepare(kappas=[0.1])
+    info = dom.info
+    nb = info["nb"]
+    assert dom.markers.shape == (nb, 3) and dom.normals.shape == (nb, 3)
+    np.testing.assert_allclose(np.linalg.norm(dom.normals, axis=1), 1.0, atol=1e-14)
+    np.testing.assert_allclose((dom.markers * dom.normals).sum(1), info["marker_radius"], atol=1e-14)
+    # the Fibonacci lattice with N = 4π r² / (1.07 s²) markers on the marker radius r
+    assert nb == round(4 * np.pi * info["marker_radius"] ** 2 / (1.07 * (2.0 * grid.h) ** 2))
+    assert info["marker_radius"] == pytest.approx(1.0 - DEFAULT_MARKER_INSET_H * grid.h)
+    st = info["stokes"]
+    assert st["dim"] == 3 * nb and st["bytes"] == 8 * (3 * nb) ** 2
+    assert 1.0 < st["condition"] < 1e8 and 1.0 < info["helmholtz"][0.1]["condition"] < 1e8
+
+
+def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
+    grid = PeriodicGrid(16, 4.0)
+    f, _, _ = cases.rotating_flow(grid)
+
+    def build():
+        dom = SphereDomain(grid, marker_spacing=2.0 * grid.h, cache_dir=tmp_path)
+        return dom, dom.solve_stokes(f)[0]
+
+    first, u1 = build()
+    assert first.info["stokes"]["from_cache"] is False
+    files = list(tmp_path.glob("factor-*.bin"))
+    assert len(files) == 1
+    second, u2 = build()
+    assert second.info["stokes"]["from_cache"] is True
+    assert np.array_equal(u1, u2)
+    data = bytearray(files[0].read_bytes())
+    data[len(data) // 2] ^= 0x10
+    files[0].write_bytes(bytes(data))
+    third, u3 = build()
+    assert third.info["stokes"]["from_cache"] is False
+    assert "checksum" in third.info["stokes"]["cache_note"]
+    assert np.abs(u3 - u1).max() < 1e-12 * np.abs(u1).max()
+    fourth, _ = build()
+    assert fourth.info["stokes"]["from_cache"] is True
+
+
+def test_bad_scenes_and_arguments_raise_value_error_before_formation():
+    grid = PeriodicGrid(24, BOX)
+    for spacing in (0.0, -0.1, 4.01 * grid.h):
+        with pytest.raises(ValueError, match="marker_spacing"):
+            SphereDomain(grid, marker_spacing=spacing)
+    with pytest.raises(ValueError, match="kernel support"):
+        SphereDomain(grid, radius=1.3)
+    with pytest.raises(ValueError, match="inset"):
+        SphereDomain(grid, inset=3.0)
+    with pytest.raises(ValueError, match="kernel"):
+        SphereDomain(grid, kernel="nope")
+    with pytest.raises(ValueError, match="grid"):
+        SphereDomain("grid")
+    # ~1.5e6 markers: 8 (3 Nb)² bytes ~ 1.7e14, refused with the bytes in the message
+    big = PeriodicGrid(256, 2.4)
+    with pytest.raises(ValueError, match=r"needs \d{15} bytes"):
+        SphereDomain(big, marker_spacing=0.3 * big.h)
+    dom = SphereDomain(PeriodicGrid(16, 4.0), marker_spacing=3.0 * 0.25)
+    nb = len(dom.markers)
+    with pytest.raises(ValueError, match="f: shape"):
+        dom.solve_stokes(np.zeros((3, 16, 16)))
+    with pytest.raises(ValueError, match="float64"):
+        dom.solve_stokes(np.zeros((3, 16, 16, 16), dtype=np.float32))
+    g = np.zeros((2, 16, 16, 16))
+    with pytest.raises(ValueError, match="boundary_values"):
+        dom.solve_helmholtz(g, KAPPA, np.zeros((nb, 3)))
+    with pytest.raises(ValueError, match="kappa"):
+        dom.solve_helmholtz(g, -1.0, np.zeros((nb, 2)))
