@@ -35,7 +35,7 @@ BOXES = {32: 2.8, 48: 2.4, 64: 2.4}
 KAPPA = 0.01
 INSETS = {32: [-1.2, -0.9, -0.6, -0.45, -0.3, 0.0, 0.3, 0.6, 0.9, 1.2], 48: [-0.9, -0.6, -0.45, -0.3, 0.0, 0.3, 0.6, 0.9, 1.2], 64: [-0.45, 0.0, 0.6]}
 DEFAULT_INSET = DEFAULT_MARKER_INSET_H
-SPACINGS = [1.25, 1.5, 2.0, 2.5]
+SPACINGS = [1.25, 1.5, 1.75, 2.0, 2.5]
 RUNS = RESULTS / "sphere_runs.jsonl"
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -163,6 +163,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, nargs="*", default=[32, 48, 64])
     ap.add_argument("--part", nargs="*", default=["inset", "spacing", "timing"])
+    ap.add_argument("--spacings", type=float, nargs="*", default=SPACINGS)
     args = ap.parse_args()
     for n in args.n:
         if "timing" in args.part:
@@ -171,7 +172,7 @@ def main() -> None:
             for inset in INSETS[n]:
                 record(measure(n, 1.5, inset))
         if "spacing" in args.part:
-            for sp in SPACINGS:
+            for sp in args.spacings:
                 if sp != 1.5 or "inset" not in args.part:
                     record(measure(n, sp, DEFAULT_INSET))
         write("sphere", report())

@@ -130,7 +130,7 @@ class PeriodicGrid:
 
 
 #: Default marker spacing in grid spacings and default marker inset (docs/sphere.md).
-DEFAULT_MARKER_SPACING_H = 1.5
+DEFAULT_MARKER_SPACING_H = 1.75
 DEFAULT_MARKER_INSET_H = -0.45
 
 
@@ -150,7 +150,7 @@ class SphereDomain:
     radius : float
         Sphere radius.
     marker_spacing : float, optional
-        Marker spacing (length), in ``(0, 4h]``; default ``1.5 h``.
+        Marker spacing (length), in ``(0, 4h]``; default ``1.75 h``.
     kernel : str
         ``"bkp6"`` (default) or ``"peskin4"``.
     cache_dir : str or Path, optional

@@ -2,14 +2,9 @@
 
 use activefiber_grid::{Fft3, Grid, HelmholtzSolver, StokesSolver};
 
+/// A rough deterministic field: a multiplicative hash of the index, in [-0.5, 0.5).
 fn field(len: usize, seed: u64) -> Vec<f64> {
-    let mut s = seed;
-    (0..len)
-        .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        })
-        .collect()
+    (0..len as u64).map(|i| ((i * 7919 + seed * 104729) % 1013) as f64 / 1013.0 - 0.5).collect()
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {

@@ -8,7 +8,7 @@ use activefiber_ib::Kernel;
 use std::path::PathBuf;
 
 /// Default marker spacing in units of h (chosen from benchmarks/results/sphere.md, docs/sphere.md).
-pub const DEFAULT_SPACING_H: f64 = 1.5;
+pub const DEFAULT_SPACING_H: f64 = 1.75;
 /// Default inset of the markers below the sphere radius, in units of h (same source).
 pub const DEFAULT_INSET_H: f64 = -0.45;
 /// Largest allowed marker spacing in units of h: beyond it fluid leaks between the markers.
