@@ -117,7 +117,10 @@ def report() -> str:
              "Slip: max |u| at the markers / between neighbouring markers, relative to max |u exact|. "
              "cond: 1-norm estimate (Hager). Formation = forming M (closed-form point spectra, inverse FFTs "
              "only) + Cholesky; bytes: both factors. Solve: one constrained Stokes solve (best of 3). "
-             f"Threads: {sorted({r['threads'] for r in runs}) if runs else '?'}.")
+             f"Threads: {sorted({r['threads'] for r in runs}) if runs else '?'}. The machine is shared: wall times "
+             "(formation, solve) were taken at load averages of 3-8 on 2 cores (load at writing: "
+             f"{os.getloadavg()[0]:.1f}), so they are upper bounds; the per-column baseline and spectral "
+             "times below are measured back to back.")
     text = header("Spherical confinement", notes) + "\n"
     cols = ["n", "h", "spacing/h", "inset/h", "Nb", "cond M_S", "cond M_H", "err Stokes", "err Helmholtz",
             "slip markers", "slip between", "form S [s]", "form H [s]", "factors [MB]", "solve S [s]"]
