@@ -179,6 +179,8 @@ def main() -> None:
                 if sp != 1.5 or "inset" not in args.part:
                     record(measure(n, sp, DEFAULT_INSET))
         write("sphere", report())
+    if not args.n:
+        write("sphere", report())
 
 
 if __name__ == "__main__":
