@@ -30,7 +30,7 @@ fn domain(n: usize, length: f64, opts: DomainOptions) -> Result<SphereDomain, Sp
 
 #[test]
 fn test_bad_scenes_are_refused_before_formation() {
-    let bad_spacing = |s: f64| domain(24, 2.8, DomainOptions { spacing_h: s, ..Default::default() });
+    let bad_spacing = |s: f64| domain(24, 3.0, DomainOptions { spacing_h: s, ..Default::default() });
     for s in [0.0, -1.0, 4.01, f64::NAN] {
         let e = bad_spacing(s).err().expect("refused").to_string();
         assert!(e.contains("marker_spacing") && e.contains("(0, 4 h]"), "{e}");
