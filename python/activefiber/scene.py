@@ -48,7 +48,8 @@ class Domain:
     n               cells per side of the periodic box, even, >= 16 (h = length / n)
     length          box side [R], > 0; a sphere needs length >= 2 (radius + (support + 1) h)
     radius          sphere radius [R], > 0 (sphere only)
-    marker_spacing  boundary marker spacing [h], in (0, 4] (sphere only)
+    marker_spacing  boundary marker spacing [h], in (0, 4] (sphere only; 1.75 from benchmarks/results/sphere.md)
+    marker_inset    markers sit at radius - marker_inset h, in [-2, 2]; -0.45 (outside) measured best
     kernel          regularized delta function: "bkp6" (6-point C3, default) or "peskin4"
     tikhonov        relative diagonal shift of the boundary mobility matrices, >= 0 (0: none)
     """
@@ -57,7 +58,8 @@ class Domain:
     n: int = _spec(64, "cells per side, even, >= 16", lambda v: v >= 16 and v % 2 == 0)
     length: float = _spec(2.4, "box side [R], > 0", _positive)
     radius: float = _spec(1.0, "sphere radius [R], > 0", _positive)
-    marker_spacing: float = _spec(1.5, "marker spacing [h], in (0, 4]", lambda v: 0 < v <= 4)
+    marker_spacing: float = _spec(1.75, "marker spacing [h], in (0, 4]", lambda v: 0 < v <= 4)
+    marker_inset: float = _spec(-0.45, "marker inset [h], in [-2, 2]", lambda v: -2 <= v <= 2)
     kernel: str = _spec("bkp6", "bkp6 or peskin4", choices=("bkp6", "peskin4"))
     tikhonov: float = _spec(0.0, ">= 0", _nonneg)
 
@@ -306,11 +308,11 @@ class Scene:
         d = self.domain
         if d.kind == "sphere":
             support = 3 if d.kernel == "bkp6" else 2
-            need = 2 * (d.radius + (support + 1) * d.h)
+            need = 2 * (d.radius + (max(0.0, -d.marker_inset) + support + 1) * d.h)
             if d.length < need:
                 problems.append(("domain.length", d.length,
-                                 f"the sphere of radius {d.radius} with the kernel support ({support}h) and one "
-                                 f"spare cell needs a box side of at least {need:.4g}"))
+                                 f"the sphere of radius {d.radius} with its markers ({-d.marker_inset:g}h outside), the "
+                                 f"kernel support ({support}h) and one spare cell needs a box side of at least {need:.4g}"))
         if not self.suspension.enabled and not self.fiber.enabled and self.tracers.count == 0:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:

@@ -220,7 +220,7 @@ class Simulation:
     def _config(self) -> dict:
         s, d = self.scene, self.scene.domain
         cfg = {"dt": s.time.dt, "domain": d.kind, "kernel": d.kernel, "radius": d.radius,
-               "marker_spacing": d.marker_spacing * d.h, "tikhonov": d.tikhonov,
+               "marker_spacing": d.marker_spacing, "marker_inset": d.marker_inset, "tikhonov": d.tikhonov,
                "cache_dir": str(self.cache_dir) if self.cache_dir else None, "nu": s.suspension.nu,
                "sigma_a": s.suspension.sigma_a, "D_T": s.suspension.D_T, "D_R": s.suspension.D_R,
                "beta": s.suspension.beta, "tangent_field": s.suspension.tangent_field}

@@ -15,6 +15,7 @@ mod fiber;
 mod grid;
 mod ib;
 mod stepper;
+mod sphere;
 mod threads;
 
 #[pymodule]
@@ -26,5 +27,6 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     fiber::register(m)?;
     closure::register(m)?;
     stepper::register(m)?;
+    sphere::register(m)?;
     Ok(())
 }

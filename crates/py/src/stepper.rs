@@ -8,8 +8,8 @@ use crate::errors::{Kind, ToPyErr};
 use activefiber_engine::{EngineError, Fiber, Flow, Mover, QSolver, SphereData, Stepper, Suspension, SuspensionParams, TangentField};
 use activefiber_fiber::FiberParams;
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
-use activefiber_ib::{kernel, Kernel};
-use activefiber_sphere::{mobility_factor, CacheKey, ConstrainedHelmholtz, ConstrainedStokes, FactorCache, FactorInfo, Markers, Operator, SphereError};
+use activefiber_ib::kernel;
+use activefiber_sphere::{factor_key, mobility_factor, scene_markers, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, FactorCache, FactorInfo, Operator, SphereError};
 use ndarray::{Array2, Array4};
 use numpy::{IntoPyArray, PyArray2, PyArray4};
 use pyo3::exceptions::{PyKeyError, PyValueError};
@@ -22,19 +22,6 @@ impl ToPyErr for EngineError {
         match self {
             EngineError::Blowup { .. } => Kind::Numerical,
             EngineError::Invalid(_) => Kind::InvalidInput,
-        }
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
-
-impl ToPyErr for SphereError {
-    fn kind(&self) -> Kind {
-        match self {
-            SphereError::NotPositiveDefinite { .. } => Kind::Numerical,
-            SphereError::Cache { .. } => Kind::Engine,
-            _ => Kind::InvalidInput,
         }
     }
     fn message(&self) -> String {
@@ -83,29 +70,6 @@ fn info_dict<'py>(py: Python<'py>, name: &str, info: &FactorInfo, out: &Bound<'p
     out.set_item(name, d)
 }
 
-struct SphereSpec {
-    radius: f64,
-    spacing: f64,
-    tikhonov: f64,
-    cache_dir: Option<String>,
-}
-
-fn cache_key(kind: &str, grid: &Grid, kernel: &dyn Kernel, s: &SphereSpec, markers: &Markers, kappa: f64) -> CacheKey {
-    CacheKey::new(
-        kind,
-        &[
-            ("n", grid.n().to_string()),
-            ("length", format!("{:e}", grid.length())),
-            ("radius", format!("{:e}", s.radius)),
-            ("spacing", format!("{:e}", s.spacing)),
-            ("markers", markers.len().to_string()),
-            ("kernel", kernel.name().to_string()),
-            ("kappa", format!("{kappa:e}")),
-            ("tikhonov", format!("{:e}", s.tikhonov)),
-        ],
-    )
-}
-
 /// The scene's time stepper. Build once; `run(k)` advances k steps without the GIL.
 #[pyclass(name = "Stepper", module = "activefiber._engine", frozen)]
 pub struct PyStepper {
@@ -121,7 +85,7 @@ impl PyStepper {
     /// None), tracer points (`(T, 3)` or None) and the closure (None without a suspension).
     ///
     /// Keys: dt, domain ("periodic" | "sphere"), kernel, and for a sphere radius,
-    /// marker_spacing (absolute length), tikhonov, cache_dir (str or None), nu; for a
+    /// marker_spacing and marker_inset (in units of h), tikhonov, cache_dir (str or None), nu; for a
     /// suspension sigma_a, D_T, D_R, beta, tangent_field ("vector" | "tensor"); for a fiber
     /// E, K, ds, r_h.
     #[new]
@@ -134,7 +98,13 @@ impl PyStepper {
         let kern = kernel(&kernel_name).map_err(crate::errors::to_pyerr)?;
         let sphere = match domain.as_str() {
             "periodic" => None,
-            "sphere" => Some(SphereSpec { radius: get(config, "radius")?, spacing: get(config, "marker_spacing")?, tikhonov: get(config, "tikhonov")?, cache_dir: get(config, "cache_dir")? }),
+            "sphere" => Some(DomainOptions {
+                radius: get(config, "radius")?,
+                spacing_h: get(config, "marker_spacing")?,
+                inset_h: get(config, "marker_inset")?,
+                tikhonov: get(config, "tikhonov")?,
+                cache_dir: get::<Option<String>>(config, "cache_dir")?.map(Into::into),
+            }),
             other => return Err(PyValueError::new_err(format!("domain = {other:?} is not allowed; expected \"periodic\" or \"sphere\""))),
         };
         let vec_of = |a: Option<&Bound<'_, PyAny>>, name: &str| -> PyResult<Option<Vec<f64>>> {
@@ -174,7 +144,7 @@ impl PyStepper {
             let mut factors = Vec::new();
             let needs_flow = fiber_x.is_some() || suspension_cfg.as_ref().is_some_and(|s| s.0.sigma_a != 0.0) || tracer_x.is_some();
             let markers = match &sphere {
-                Some(s) => Some(Markers::with_spacing(s.radius, s.spacing).map_err(BuildError::Sphere)?),
+                Some(s) => Some(scene_markers(&grid, kern, s).map_err(BuildError::Sphere)?),
                 None => None,
             };
             let cache = sphere.as_ref().and_then(|s| s.cache_dir.as_ref()).map(FactorCache::new);
@@ -182,7 +152,7 @@ impl PyStepper {
                 (false, _, _) => None,
                 (true, None, _) => Some(Flow::Periodic(StokesSolver::new(grid))),
                 (true, Some(s), Some(m)) => {
-                    let key = cache.as_ref().map(|c| (c, cache_key("stokes", &grid, kern, s, m, 0.0)));
+                    let key = cache.as_ref().map(|c| (c, factor_key(&grid, kern, m, Operator::Stokes, s.tikhonov)));
                     let (factor, fi) = mobility_factor(grid, kern, m, Operator::Stokes, s.tikhonov, key).map_err(BuildError::Sphere)?;
                     factors.push(("stokes", fi));
                     Some(Flow::Sphere(Box::new(ConstrainedStokes::new(grid, kern, m, factor).map_err(BuildError::Sphere)?)))
@@ -195,7 +165,7 @@ impl PyStepper {
                     let solver = match (&sphere, &markers) {
                         (None, _) => QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa },
                         (Some(s), Some(m)) => {
-                            let key = cache.as_ref().map(|c| (c, cache_key("helmholtz", &grid, kern, s, m, kappa)));
+                            let key = cache.as_ref().map(|c| (c, factor_key(&grid, kern, m, Operator::Helmholtz { kappa }, s.tikhonov)));
                             let (factor, fi) = mobility_factor(grid, kern, m, Operator::Helmholtz { kappa }, s.tikhonov, key).map_err(BuildError::Sphere)?;
                             factors.push(("helmholtz", fi));
                             let data = SphereData::new(&grid, s.radius, nu, &m.normals);
