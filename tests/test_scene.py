@@ -49,7 +49,7 @@ def test_all_problems_reported_at_once():
 
 
 def test_sphere_outside_the_box_is_refused_with_the_needed_size():
-    with pytest.raises(SceneError, match="domain.length = 2.2.*at least 2.55"):
+    with pytest.raises(SceneError, match="domain.length = 2.2.*larger than 2.474"):
         Scene.from_dict({"domain": {"n": 32, "length": 2.2, "radius": 1.0}, "time": {"dt": 0.01}})
 
 

@@ -104,7 +104,8 @@ def _cmd_run(args) -> int:
         print(f"activefiber: the run stopped: {e}\nEvery frame before it is kept in {sim.path}.", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"\nactivefiber: interrupted; checkpoint written. Continue with --resume ({sim.path}).", file=sys.stderr)
+        print(f"\nactivefiber: interrupted; checkpoint written. Continue with --resume ({args.output or scene.output.path}).",
+              file=sys.stderr)
         return 130
     print(f"activefiber: done in {time.perf_counter() - t0:.1f} s. Output: {path} (open it with "
           f"activefiber.open_run({str(path)!r}) or in ParaView via {path.with_suffix('.xdmf')})", file=sys.stderr)

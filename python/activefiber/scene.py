@@ -46,7 +46,7 @@ class Domain:
 
     kind            "sphere" (no slip, anchored Q on |x| = radius) or "periodic" (triply periodic box)
     n               cells per side of the periodic box, even, >= 16 (h = length / n)
-    length          box side [R], > 0; a sphere needs length >= 2 (radius + (support + 1) h)
+    length          box side [R], > 0; a sphere needs length > 2 (radius + (max(0, -marker_inset) + support) h)
     radius          sphere radius [R], > 0 (sphere only)
     marker_spacing  boundary marker spacing [h], in (0, 4] (sphere only; 1.75 from benchmarks/results/sphere.md)
     marker_inset    markers sit at radius - marker_inset h, in [-2, 2]; -0.45 (outside) measured best
@@ -308,11 +308,11 @@ class Scene:
         d = self.domain
         if d.kind == "sphere":
             support = 3 if d.kernel == "bkp6" else 2
-            need = 2 * (d.radius + (max(0.0, -d.marker_inset) + support + 1) * d.h)
-            if d.length < need:
+            need = 2 * (d.radius + (max(0.0, -d.marker_inset) + support) * d.h)
+            if d.length <= need:
                 problems.append(("domain.length", d.length,
                                  f"the sphere of radius {d.radius} with its markers ({-d.marker_inset:g}h outside), the "
-                                 f"kernel support ({support}h) and one spare cell needs a box side of at least {need:.4g}"))
+                                 f"kernel support ({support}h) needs a box side larger than {need:.4g}"))
         if not self.suspension.enabled and not self.fiber.enabled and self.tracers.count == 0:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:

@@ -148,6 +148,33 @@ def _fmt_seconds(s: float) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
+class _deferred_interrupt:
+    """Ctrl-C during a run sets a flag instead of raising wherever Python happens to be (inside
+    an HDF5 write, say); the run loop checks it between chunks of steps."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._flag = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            def handler(signum, frame):
+                if self._flag:  # a second Ctrl-C: give up waiting
+                    raise KeyboardInterrupt
+                self._flag = True
+
+            self._old = signal.signal(signal.SIGINT, handler)
+        return lambda: self._flag
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
 # ---- the simulation -------------------------------------------------------------------------
 class Simulation:
     """Run a scene.
@@ -354,22 +381,22 @@ class Simulation:
         if self.stepper is None:
             self.build()
         last = self.total_steps if until is None else min(until, self.total_steps)
-        try:
-            for h in self.handlers:
-                if isinstance(h, Progress):
-                    h(self)
-            while self.step < last:
-                nxt = min([last] + [(self.step // h.every + 1) * h.every for h in self.handlers])
-                self.stepper.run(nxt - self.step)
+        with _deferred_interrupt() as interrupted:
+            try:
                 for h in self.handlers:
-                    if h.due(self.step, self.total_steps):
+                    if isinstance(h, Progress):
                         h(self)
-        except KeyboardInterrupt:
-            self.write_checkpoint()
-            self.close()
-            raise
-        finally:
-            self.close()
+                while self.step < last:
+                    nxt = min([last] + [(self.step // h.every + 1) * h.every for h in self.handlers])
+                    self.stepper.run(nxt - self.step)
+                    for h in self.handlers:
+                        if h.due(self.step, self.total_steps):
+                            h(self)
+                    if interrupted():
+                        self.write_checkpoint()
+                        raise KeyboardInterrupt
+            finally:
+                self.close()
         return self.path
 
     def close(self):
