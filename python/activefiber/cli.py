@@ -111,6 +111,35 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_figures(args) -> int:
+    """Draw the paper's figure set from run files into a directory."""
+    from .figures import make_figures
+
+    try:
+        report = make_figures(args.runs, args.output)
+    except (ValueError, OSError) as e:
+        print(f"activefiber figures: {e}", file=sys.stderr)
+        return 2
+    for path in report.written:
+        print(path)
+    for fig, run, reason in report.skipped:
+        print(f"skipped {fig} for {run}: {reason}", file=sys.stderr)
+    return 0
+
+
+def _cmd_movie(args) -> int:
+    """Encode the fiber conformation of a run file as an MP4."""
+    from .figures import write_movie
+
+    try:
+        out = write_movie(args.run, args.output, fps=args.fps, size=args.size, progress=not args.quiet)
+    except (ModuleNotFoundError, ValueError, OSError) as e:
+        print(f"activefiber movie: {e}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="activefiber", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -138,6 +167,17 @@ def _build_parser() -> argparse.ArgumentParser:
     stab.add_argument("--k", type=float, default=1.0, help="wavenumber |k|")
     stab.add_argument("--spectrum", action="store_true", help="also print all eigenvalues")
     stab.set_defaults(func=_cmd_stability)
+    figs = sub.add_parser("figures", help="the paper's figure set (PNG + numbers) from run files")
+    figs.add_argument("runs", nargs="+", help="run files (.h5); one curve per run in the comparisons")
+    figs.add_argument("-o", "--output", default="figures", help="output directory (default: figures)")
+    figs.set_defaults(func=_cmd_figures)
+    movie = sub.add_parser("movie", help="an MP4 of the fiber conformation (needs imageio-ffmpeg)")
+    movie.add_argument("run", help="run file (.h5) with a fiber")
+    movie.add_argument("-o", "--output", help="MP4 file (default: the run file with suffix .mp4)")
+    movie.add_argument("--fps", type=int, default=15, help="frames per second (default 15)")
+    movie.add_argument("--size", type=int, default=480, help="frame side in pixels, a multiple of 16")
+    movie.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    movie.set_defaults(func=_cmd_movie)
     return p
 
 
