@@ -14,7 +14,8 @@ from activefiber.output import RunWriter
 pytestmark = pytest.mark.filterwarnings("ignore:Mean of empty slice")  # bins no pair reaches
 
 PER_FIBER_RUN = ("conformation", "displacement", "fiber_order_section", "suspension_section")
-ACROSS_RUNS = ("fiber_order", "suspension_order", "persistence_length", "correlation_fiber_tracers")
+ACROSS_RUNS = ("fiber_order", "suspension_order", "persistence_length", "fiber_extent",
+               "correlation_fiber_tracers")
 
 
 def tiny_run(name, tmp, beta=None):
@@ -47,7 +48,7 @@ def test_every_figure_is_written_for_fiber_and_tracer_runs(tiny_runs):
     assert len(report.written) == 2 * len(names)
     skipped = {(fig, run) for fig, run, _ in report.skipped}
     assert skipped == {(f, "tracers") for f in ("conformation", "fiber_order_section", "fiber_order",
-                                                 "persistence_length")}
+                                                 "persistence_length", "fiber_extent")}
 
 
 def test_saved_displacement_correlation_equals_the_analysis_function(tiny_runs):
@@ -67,10 +68,11 @@ def test_saved_displacement_correlation_equals_the_analysis_function(tiny_runs):
             np.testing.assert_allclose(saved["dt"], saved["lags"] * 2 * run.scene.time.dt, rtol=1e-12)
 
 
-def test_saved_fiber_order_and_persistence_length_equal_the_analysis_functions(tiny_runs):
+def test_saved_fiber_order_persistence_and_extent_equal_the_analysis_functions(tiny_runs):
     paths, out, _ = tiny_runs
     order = np.load(out / "fiber_order.npz")
     ell = np.load(out / "persistence_length.npz")
+    extent = np.load(out / "fiber_extent.npz")
     assert order["beta"].tolist() == [0.0, 0.2]
     for k, path in enumerate(paths[:2]):
         with open_run(path) as run:
@@ -79,6 +81,7 @@ def test_saved_fiber_order_and_persistence_length_equal_the_analysis_functions(t
                 res = an.fiber_nematic(x, centers, 0.2)
                 assert order[f"s_f_{k}"][i] == pytest.approx(np.nanmean(res["s_f"]), rel=1e-12)
                 assert ell[f"ell_p_{k}"][i] == pytest.approx(an.persistence_length(x, 5).mean(), rel=1e-12)
+                assert extent[f"mean_radius_{k}"][i] == pytest.approx(np.mean(np.sqrt((x**2).sum(1))), rel=1e-12)
             np.testing.assert_array_equal(order[f"t_{k}"], run.times)
 
 
@@ -143,6 +146,10 @@ def test_rigidly_rotating_circle_gives_one_minus_r2_over_2a2_and_the_cosine_pers
     with open_run(synthetic_run(tmp_path / "circle.h5", frames)) as run:
         corr = runs.displacement_correlation(run, which="fiber")
         lp = runs.persistence_length(run)
+        extent = runs.fiber_extent(run)
+    np.testing.assert_allclose(extent["mean_radius"], a, rtol=1e-12)
+    # the closing point repeats the first: one point of N + 1 counted twice, still at distance a
+    np.testing.assert_allclose(extent["gyration"], a * np.sqrt(1 - (1 / (n_pts + 1)) ** 2), rtol=1e-9)
     ok = np.isfinite(corr["C"][0])
     width = 2.0 / 40
     for c in corr["C"]:
@@ -219,4 +226,4 @@ def test_figures_command_lists_the_files_and_what_it_skipped(tiny_runs, tmp_path
     assert main(["figures", str(paths[2]), "-o", str(tmp_path / "f")]) == 0
     out, err = capsys.readouterr()
     assert len(out.split()) == 2 * 4  # tracers_displacement, tracers_suspension_section, two series
-    assert err.count("skipped") == 4 and "no fiber in the run" in err
+    assert err.count("skipped") == 5 and "no fiber in the run" in err

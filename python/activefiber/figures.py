@@ -13,6 +13,7 @@ across runs (one curve per run, labelled by its β)
     ``fiber_order``                 s_f(t);
     ``suspension_order``            s(t);
     ``persistence_length``          ℓ_p(t);
+    ``fiber_extent``                the fiber's mean distance from the centre, mean |X|(t);
     ``correlation_fiber_tracers``   C(r) of every run at its longest lag (fiber and tracers).
 
 The numbers are those of ``activefiber.runs``. Figures are drawn on matplotlib's Agg canvas
@@ -248,7 +249,7 @@ def make_figures(paths, outdir) -> Report:
     report = Report()
     opened = [open_run(p) for p in paths]
     try:
-        order, spread, persistence, corrs = [], [], [], []
+        order, spread, persistence, extent, corrs = [], [], [], [], []
         for run in opened:
             name = run.path.stem
             if run.frames == 0:
@@ -260,8 +261,10 @@ def make_figures(paths, outdir) -> Report:
                 fiber_order_section(run, outdir, report)
                 order.append((run, runs.fiber_order(run)))
                 persistence.append((run, runs.persistence_length(run)))
+                extent.append((run, runs.fiber_extent(run)))
             else:
-                for fig in ("conformation", "fiber_order_section", "fiber_order", "persistence_length"):
+                for fig in ("conformation", "fiber_order_section", "fiber_order", "persistence_length",
+                            "fiber_extent"):
                     report.skipped.append((fig, name, "no fiber in the run"))
             which = "fiber" if has_fiber else "tracers" if run.tracers is not None else None
             if which is None:
@@ -283,6 +286,8 @@ def make_figures(paths, outdir) -> Report:
                     "fiber_order", report)
             _series(persistence, "ell_p", "ℓ_p", "persistence length", outdir,
                     "persistence_length", report, log=True)
+            _series(extent, "mean_radius", "mean |X|", "fiber: mean distance from the centre", outdir,
+                    "fiber_extent", report)
         if spread:
             _series(spread, "s", "s", "suspension order (mean inside the sphere)", outdir,
                     "suspension_order", report)

@@ -13,7 +13,8 @@ drawn from exactly these numbers.
 - ``suspension_order(run)``: ``s(t)``, the mean order over the fluid inside the sphere (the
   run's ``order_mean`` diagnostic, else computed from the stored Q fields);
 - ``suspension_order_section(run, frame)``: ``s`` and the director on the mid-plane;
-- ``persistence_length(run)``: the fiber's ``ℓ_p(t)``.
+- ``persistence_length(run)``: the fiber's ``ℓ_p(t)``;
+- ``fiber_extent(run)``: the fiber's mean distance from the centre and radius of gyration.
 
 Pure Python: the engine is not imported.
 """
@@ -232,3 +233,14 @@ def persistence_length(run, window: int = 5, statistic: str = "mean") -> dict:
     """
     return {"t": np.asarray(run.times),
             "ell_p": an.persistence_length_series(_frames(run, "fiber"), window, statistic)}
+
+
+def fiber_extent(run) -> dict:
+    """How far the fiber spreads: ``mean_radius`` (F,) the mean distance ``|X_i|`` of its points
+    from the sphere's centre, and ``gyration`` (F,) its radius of gyration
+    ``sqrt(mean |X_i - mean X|²)``, with ``t`` (F,). A fiber condensing toward the centre shows
+    both decreasing."""
+    x = _frames(run, "fiber")
+    centred = x - x.mean(axis=1, keepdims=True)
+    return {"t": np.asarray(run.times), "mean_radius": np.linalg.norm(x, axis=2).mean(axis=1),
+            "gyration": np.sqrt(np.einsum("fij,fij->f", centred, centred) / x.shape[1])}
