@@ -172,22 +172,19 @@ def _section(fig, ax, u, v, s, director, radius, label):
     _circle(ax, radius)
 
 
-def fiber_order_section(run, outdir: Path, report: Report) -> None:
-    sec = runs.fiber_order_section(run)
-    fig = _figure(5.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    _section(fig, ax, sec["u"], sec["v"], sec["s_f"], sec["director"], runs.sphere_radius(run), "s_f")
-    ax.set_title(f"fiber order, z = 0, t = {sec['time']:.3g}, {_label(run)}", fontsize=9)
-    _save(fig, sec, outdir, f"{run.path.stem}_fiber_order_section", report)
+_SECTIONS = {"fiber": (runs.fiber_order_section, "s_f", "fiber order", "fiber_order_section"),
+             "suspension": (runs.suspension_order_section, "s", "suspension order", "suspension_section")}
 
 
-def suspension_section(run, outdir: Path, report: Report) -> None:
-    sec = runs.suspension_order_section(run)
+def order_section(run, kind: str, outdir: Path, report: Report) -> None:
+    """The mid-plane order (``kind`` "fiber" or "suspension") with its director, last frame."""
+    compute, key, what, name = _SECTIONS[kind]
+    sec = compute(run)
     fig = _figure(5.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
-    _section(fig, ax, sec["u"], sec["v"], sec["s"], sec["director"], runs.sphere_radius(run), "s")
-    ax.set_title(f"suspension order, z = 0, t = {sec['time']:.3g}, {_label(run)}", fontsize=9)
-    _save(fig, sec, outdir, f"{run.path.stem}_suspension_section", report)
+    _section(fig, ax, sec["u"], sec["v"], sec[key], sec["director"], runs.sphere_radius(run), key)
+    ax.set_title(f"{what}, z = 0, t = {sec['time']:.3g}, {_label(run)}", fontsize=9)
+    _save(fig, sec, outdir, f"{run.path.stem}_{name}", report)
 
 
 # ------------------------------------------------------------------------------ time series
@@ -258,7 +255,7 @@ def make_figures(paths, outdir) -> Report:
             has_fiber = run.fiber is not None
             if has_fiber:
                 conformation(run, outdir, report)
-                fiber_order_section(run, outdir, report)
+                order_section(run, "fiber", outdir, report)
                 order.append((run, runs.fiber_order(run)))
                 persistence.append((run, runs.persistence_length(run)))
                 extent.append((run, runs.fiber_extent(run)))
@@ -274,7 +271,7 @@ def make_figures(paths, outdir) -> Report:
             else:
                 corrs.append((run, which, displacement(run, which, outdir, report)))
             if run.field("Q_mid") is not None or run.field("Q") is not None:
-                suspension_section(run, outdir, report)
+                order_section(run, "suspension", outdir, report)
             else:
                 report.skipped.append(("suspension_section", name, "no Q field stored"))
             try:
