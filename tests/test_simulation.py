@@ -260,3 +260,23 @@ def test_ctrl_c_writes_a_checkpoint_and_the_run_resumes(tmp_path):
     with open_run(out) as run:
         assert run.steps[-1] == (resumed_from + 10) // 5 * 5
         assert np.all(np.diff(run.steps) > 0)
+
+
+def test_infeasible_q_is_projected_in_the_state_and_the_trace_stays_one():
+    from activefiber import _engine
+    from activefiber.closure import engine_closure
+    from activefiber.grid import PeriodicGrid
+    from activefiber.simulation import isotropic_q
+
+    n = 16
+    grid = PeriodicGrid(n, 2 * np.pi)
+    q = isotropic_q(n, 0.05, 4, grid)
+    # a block with eigenvalues (0.6, 0.45, -0.05): outside the feasible set
+    q[:, 4:8, 4:8, 4:8] = np.array([0.6, 0.0, 0.0, 0.45, 0.0, -0.05])[:, None, None, None]
+    cfg = {"dt": 0.05, "domain": "periodic", "kernel": "bkp6", "sigma_a": -1.0, "D_T": 1e-3, "D_R": 1e-3,
+           "beta": 0.0, "tangent_field": "vector"}
+    st = _engine.Stepper(n, 2 * np.pi, cfg, np.ascontiguousarray(q), None, None, engine_closure())
+    st.run(10)
+    assert st.diagnostics()["closure_projections"] >= 64
+    q1 = st.q()
+    assert np.abs(q1[0] + q1[3] + q1[5] - 1).max() < 1e-13

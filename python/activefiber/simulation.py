@@ -58,6 +58,17 @@ def isotropic_q(n: int, amplitude: float, seed: int, grid) -> np.ndarray:
     return np.ascontiguousarray(q + noise)
 
 
+def anchor_exterior(q6: np.ndarray, grid, radius: float, nu: float) -> None:
+    """Set Q outside the sphere to the radially extended anchoring ``ν nn + (1 - ν)/2 (I - nn)``,
+    the value the inert exterior relaxes to, so the first step sees no jump at the wall."""
+    x = grid.nodes("center")
+    r = np.linalg.norm(x, axis=-1)
+    out = r >= radius
+    nrm = x[out] / r[out, None]
+    for c, (i, j) in enumerate(SYM):
+        q6[c][out] = nu * nrm[:, i] * nrm[:, j] + 0.5 * (1 - nu) * ((i == j) - nrm[:, i] * nrm[:, j])
+
+
 def suspension_order(q6: np.ndarray, inside=None) -> tuple[float, float]:
     """Mean and max of ``s = (3 λ_max(Q) - 1)/2`` over the fluid cells."""
     full = np.empty(q6.shape[1:] + (3, 3))
@@ -219,6 +230,8 @@ class Simulation:
         s, d = self.scene, self.scene.domain
         grid = PeriodicGrid(d.n, d.length)
         q0 = isotropic_q(d.n, s.suspension.perturbation, s.suspension.seed, grid) if s.suspension.enabled else None
+        if q0 is not None and d.kind == "sphere":
+            anchor_exterior(q0, grid, d.radius, s.suspension.nu)
         fiber = None
         radius = d.radius if d.kind == "sphere" else 0.4 * d.length
         if s.fiber.enabled:

@@ -22,6 +22,21 @@ pub struct BinghamClosure {
     tolerance: f64,
 }
 
+#[derive(Clone, Copy)]
+struct QPtr(*mut f64);
+unsafe impl Send for QPtr {}
+unsafe impl Sync for QPtr {}
+
+/// `Σ_k μ_k v_k v_kᵀ` in the 6-component order.
+#[inline]
+fn reassemble(e: &Eigen) -> [f64; 6] {
+    const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+    std::array::from_fn(|c| {
+        let (i, j) = PAIRS[c];
+        (0..3).map(|k| e.values[k] * e.vectors[k][i] * e.vectors[k][j]).sum()
+    })
+}
+
 /// Euclidean projection of descending `mu` onto the simplex `{μ ≥ 0, Σμ = 1}` (order kept).
 #[inline]
 fn project_simplex(mu: [f64; 3]) -> [f64; 3] {
@@ -147,6 +162,37 @@ impl BinghamClosure {
         Ok(count)
     }
 
+    /// As [`BinghamClosure::contract`], and every infeasible Q is replaced in `q` by its
+    /// projection (same eigenvectors, eigenvalues projected onto the simplex), so the state the
+    /// time step carries is the one the closure was evaluated on: the trace identity
+    /// `tr(S_B(Q):A) = Q:A` then holds exactly and `tr Q = 1` does not drift.
+    pub fn contract_projecting(&self, q: &mut [f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
+        let count = self.contract(q, a, out)?;
+        if count == 0 {
+            return Ok(0);
+        }
+        let m = q.len() / 6;
+        let qp = QPtr(q.as_mut_ptr());
+        (0..m.div_ceil(CHUNK)).into_par_iter().for_each(|chunk| {
+            let ptr = qp;
+            for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(m) {
+                // SAFETY: each chunk reads and writes only its own points `p` of the six
+                // component arrays of length m; chunks are disjoint.
+                unsafe {
+                    let point: [f64; 6] = std::array::from_fn(|c| *ptr.0.add(c * m + p));
+                    let (e, infeasible) = self.frame(&point);
+                    if infeasible {
+                        let projected = reassemble(&e);
+                        for (c, v) in projected.iter().enumerate() {
+                            *ptr.0.add(c * m + p) = *v;
+                        }
+                    }
+                }
+            }
+        });
+        Ok(count)
+    }
+
     /// Full fourth moments of `m` points: `q` structure-of-arrays `(6, m)`, `out` `(m, 81)`
     /// (C order `S_ijkl` per point). Returns the number of projected Q.
     pub fn fourth_moment(&self, q: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
@@ -264,6 +310,29 @@ mod tests {
             let sum: f64 = (0..9).map(|kl| s[(i * 3 + j) * 9 + kl] * full(kl / 3, kl % 3)).sum();
             assert!((sum - b[d]).abs() < 1e-15);
         }
+    }
+
+    #[test]
+    fn contract_projecting_replaces_only_infeasible_q_by_its_projection() {
+        let c = closure();
+        let m = 2;
+        let good = rotated([0.5, 0.3, 0.2], 0.3);
+        let bad = rotated([0.6, 0.45, -0.05], 0.7);
+        let mut q = vec![0.0; 6 * m];
+        for k in 0..6 {
+            q[k * m] = good[k];
+            q[k * m + 1] = bad[k];
+        }
+        let a = vec![0.1; 6 * m];
+        let mut out = vec![0.0; 6 * m];
+        assert_eq!(c.contract_projecting(&mut q, &a, &mut out).unwrap(), 1);
+        let expect = rotated([0.575, 0.425, 0.0], 0.7);
+        for k in 0..6 {
+            assert_eq!(q[k * m], good[k]);
+            assert!((q[k * m + 1] - expect[k]).abs() < 1e-14, "{k}: {} vs {}", q[k * m + 1], expect[k]);
+        }
+        // the projected state is feasible: a second call projects nothing
+        assert_eq!(c.contract_projecting(&mut q, &a, &mut out).unwrap(), 0);
     }
 
     #[test]

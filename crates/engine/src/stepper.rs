@@ -12,10 +12,11 @@ use crate::{q_rhs, EngineError, Phase, PhaseTimers, SuspensionParams};
 use activefiber_grid::{operators, Grid, SYM_COMPONENTS};
 use rayon::prelude::*;
 
-/// `out = S_B(Q):A` at every point of 6-component structure-of-arrays fields; returns how many
-/// points had an infeasible Q that was projected to the feasible set.
+/// `out = S_B(Q):A` at every point of 6-component structure-of-arrays fields. A Q outside the
+/// feasible set (a negative eigenvalue, trace off 1) is replaced in `q` by its projection, which
+/// the contraction used; returns how many points were projected.
 pub trait Closure: Send + Sync {
-    fn contract(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> usize;
+    fn contract(&self, q: &mut [f64], a: &[f64], out: &mut [f64]) -> usize;
 }
 
 /// The suspension's fields and work buffers (all allocated once).
@@ -207,7 +208,7 @@ impl Stepper {
                 operators::advection(&grid, u, &s.q, &mut s.adv);
                 strain_plus_alignment(&s.grad_u, if with_t { Some((beta, &s.t)) } else { None }, &mut s.a);
             });
-            let projected = timers.time(Phase::Closure, || s.closure.contract(&s.q, &s.a, &mut s.sa));
+            let projected = timers.time(Phase::Closure, || s.closure.contract(&mut s.q, &s.a, &mut s.sa));
             self.projected += projected as u64;
             timers.time(Phase::Pointwise, || {
                 q_rhs(&s.params, dt, &s.q, &s.grad_u, &s.adv, &s.sa, if with_t { Some(&s.t) } else { None }, &mut s.h);

@@ -7,7 +7,7 @@ use activefiber_engine::Closure;
 pub struct IsotropicClosure;
 
 impl Closure for IsotropicClosure {
-    fn contract(&self, _q: &[f64], a: &[f64], out: &mut [f64]) -> usize {
+    fn contract(&self, _q: &mut [f64], a: &[f64], out: &mut [f64]) -> usize {
         let size = a.len() / 6;
         for p in 0..size {
             let tr = a[p] + a[3 * size + p] + a[5 * size + p];
