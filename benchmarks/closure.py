@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import platform
 import subprocess
 import time
 from pathlib import Path
@@ -25,19 +24,10 @@ import activefiber
 from activefiber import _engine
 from activefiber.closure import TOLERANCE, Table, fit, truth
 from activefiber.closure.table import graded_breaks
+from _common import cpu_model
 
 N = 64
 OUT = Path(__file__).resolve().parent / "results" / "closure.md"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def random_q_field(rng, n):

@@ -30,21 +30,12 @@ from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 from scipy.optimize import brentq  # noqa: E402
 
 from activefiber import stability as st  # noqa: E402
+from _common import cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 Z = np.array([0.0, 0.0, 1.0])
 X = np.array([1.0, 0.0, 0.0])
 XIS_PANEL_A = [0.0, 1.0, 2.0, 5.0, 10.0]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def compute(n_beta: int, n_dr: int):

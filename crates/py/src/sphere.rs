@@ -39,7 +39,8 @@ impl PySphereDomain {
     }
 }
 
-fn info_dict<'py>(py: Python<'py>, info: &FactorInfo) -> PyResult<Bound<'py, PyDict>> {
+/// A factor's formation details as a dict (shared with `Stepper.info`).
+pub(crate) fn info_dict<'py>(py: Python<'py>, info: &FactorInfo) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("dim", info.dim)?;
     d.set_item("condition", info.condition)?;

@@ -57,19 +57,6 @@ fn get<'py, T: FromPyObjectOwned<'py>>(cfg: &Bound<'py, PyDict>, key: &str) -> P
 
 use pyo3::conversion::FromPyObjectOwned;
 
-/// What the sphere's matrices cost, for `Stepper.info`.
-fn info_dict<'py>(py: Python<'py>, name: &str, info: &FactorInfo, out: &Bound<'py, PyDict>) -> PyResult<()> {
-    let d = PyDict::new(py);
-    d.set_item("dim", info.dim)?;
-    d.set_item("condition", info.condition)?;
-    d.set_item("shift", info.shift)?;
-    d.set_item("seconds", info.seconds)?;
-    d.set_item("bytes", info.bytes)?;
-    d.set_item("from_cache", info.from_cache)?;
-    d.set_item("cache_note", info.cache_note.clone())?;
-    out.set_item(name, d)
-}
-
 /// The scene's time stepper. Build once; `run(k)` advances k steps without the GIL.
 #[pyclass(name = "Stepper", module = "activefiber._engine", frozen)]
 pub struct PyStepper {
@@ -192,7 +179,7 @@ impl PyStepper {
             info.set_item("radius", r)?;
         }
         for (name, fi) in &factors {
-            info_dict(py, name, fi, &info)?;
+            info.set_item(*name, crate::sphere::info_dict(py, fi)?)?;
         }
         Ok(PyStepper { inner: Mutex::new(stepper), n, info: info.unbind() })
     }
