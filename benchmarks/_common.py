@@ -48,6 +48,7 @@ def header(title: str, notes: str = "") -> str:
         f"- date: {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
         f"- machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         f"- code: git {rev or '?'}",
+        f"- load average when written: {os.getloadavg()[0]:.1f} (other work on the 2 cores slows every column)",
     ]
     if notes:
         lines += ["", notes]
