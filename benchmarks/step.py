@@ -34,7 +34,9 @@ def scene_for(kind: str, n: int, tmp: Path):
         h_needed = 2.0 / (1 - 8.0 / n)  # box side holding the sphere, support and a spare cell
         d["domain"].update(n=n, length=max(2.4, round(h_needed + 0.01, 2)))
         h = d["domain"]["length"] / n
-        d["time"]["dt"] = 0.9 * 140 * h**2 / 10.0
+        from activefiber.scene import STRETCH_LIMIT
+
+        d["time"]["dt"] = 0.9 * STRETCH_LIMIT * h**2 / 10.0
         d["fiber"]["relax_steps"] = 200
     d["time"].update(steps=10**6, t_end=0.0)
     d["output"].update(path=str(tmp / f"{kind}{n}.h5"), every=10**6, checkpoint_every=10**6, fields="none")

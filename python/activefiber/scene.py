@@ -21,9 +21,11 @@ from typing import Any
 
 from .errors import SceneError
 
-# Linear-stability limits of forward Euler for the fiber with the 6-point kernel (DESIGN.md 2.5):
-# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E.
-STRETCH_LIMIT = 140.0
+# Linear-stability limits of forward Euler for the fiber with the 6-point kernel:
+# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E. DESIGN.md 2.5 reports 140 for stretching; in
+# the coupled step (sphere, n = 40, ds = h/2) the fiber was stable at dt K/h² = 82 and blew up at
+# 102, so 80 is used (the same constant as activefiber_fiber::BKP6_STRETCH).
+STRETCH_LIMIT = 80.0
 BEND_LIMIT = 70.0
 
 
