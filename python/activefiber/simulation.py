@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+from abc import ABC, abstractmethod
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,7 +95,7 @@ def face_to_centre(u: np.ndarray) -> np.ndarray:
 
 # ---- handlers -------------------------------------------------------------------------------
 @dataclass
-class Handler:
+class Handler(ABC):
     """Acts every ``every`` steps (and at the end when ``at_end``)."""
 
     every: int
@@ -103,8 +104,9 @@ class Handler:
     def due(self, step: int, last: int) -> bool:
         return step % self.every == 0 or (self.at_end and step == last)
 
-    def __call__(self, sim: "Simulation") -> None:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def __call__(self, sim: "Simulation") -> None:
+        """Act on the simulation's current state."""
 
 
 @dataclass
