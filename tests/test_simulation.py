@@ -280,3 +280,22 @@ def test_infeasible_q_is_projected_in_the_state_and_the_trace_stays_one():
     assert st.diagnostics()["closure_projections"] >= 64
     q1 = st.q()
     assert np.abs(q1[0] + q1[3] + q1[5] - 1).max() < 1e-13
+
+
+EXAMPLES = sorted((__import__("pathlib").Path(__file__).resolve().parents[1] / "scenes").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_scenes_validate_and_run_shrunk(path, tmp_path):
+    data = Scene.from_toml(path).to_dict()
+    if data["domain"]["kind"] == "sphere":
+        data["domain"].update(SPHERE_TINY)
+    else:
+        data["domain"]["n"] = 16
+    data["time"].update(steps=4, t_end=0.0)
+    data["fiber"]["relax_steps"] = min(data["fiber"]["relax_steps"], 30)
+    data["output"].update(path=str(tmp_path / f"{path.stem}.h5"), every=2)
+    run_path = Simulation(Scene.from_dict(data), cache_dir=tmp_path / "cache").run()
+    with open_run(run_path) as run:
+        assert run.frames == 3 and np.all(np.isfinite(run.fiber))
+        assert np.all(np.isfinite(run.diagnostic("order_mean")))
