@@ -160,13 +160,19 @@ def wait_for_frames(path, count, timeout=120.0):
     return frames
 
 
-def test_killed_run_is_readable_and_resumable(tmp_path):
-    s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": 1, "checkpoint_every": 3})
+def start_long_run(tmp_path, name, every, checkpoint_every, stderr):
+    """Start `activefiber run` on a long tiny periodic scene in a subprocess."""
+    s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": every, "checkpoint_every": checkpoint_every})
     toml = tmp_path / "s.toml"
     toml.write_text(s.to_toml())
-    out = tmp_path / "killed.h5"
+    out = tmp_path / name
     proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
-                            stderr=subprocess.DEVNULL)
+                            stderr=stderr, text=True)
+    return toml, out, proc
+
+
+def test_killed_run_is_readable_and_resumable(tmp_path):
+    toml, out, proc = start_long_run(tmp_path, "killed.h5", every=1, checkpoint_every=3, stderr=subprocess.DEVNULL)
     frames = wait_for_frames(out, 8)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -236,12 +242,7 @@ def test_engine_step_matches_the_numpy_reference_step():
 
 
 def test_ctrl_c_writes_a_checkpoint_and_the_run_resumes(tmp_path):
-    s = tiny("periodic-suspension", tmp_path, steps=100000, output={"every": 5, "checkpoint_every": 100000})
-    toml = tmp_path / "s.toml"
-    toml.write_text(s.to_toml())
-    out = tmp_path / "int.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "-q"],
-                            stderr=subprocess.PIPE, text=True)
+    toml, out, proc = start_long_run(tmp_path, "int.h5", every=5, checkpoint_every=100000, stderr=subprocess.PIPE)
     wait_for_frames(out, 3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
