@@ -6,7 +6,12 @@ costs are the engine's `contract` on 64³ points (eigen-decomposition, projectio
 contraction, rotation back). Baseline in the same run: the NumPy reference evaluator
 (`numpy.linalg.eigh` + `Table.moments` + einsum contraction) on the same points.
 
-Usage: python benchmarks/closure.py [--quick]
+Usage: python benchmarks/closure.py [--quick] [--runs RUN.h5 ...]
+
+`--runs` adds throughput rows on the Q of real runs (the latest checkpoint of each run file), e.g.
+`activefiber run periodic-suspension` and `activefiber run quickstart`: on those the patches of
+neighbouring points, which decide between the shared and the per-point table paths, are what a
+simulation sees.
 """
 
 from __future__ import annotations
@@ -65,6 +70,16 @@ def smooth_q_field(n):
     return np.ascontiguousarray(q[:, rows, cols].T.reshape(6, n, n, n))
 
 
+def latest_q(path) -> np.ndarray:
+    """Q of the newer checkpoint slot of a run file, shape (6, n, n, n)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        meta = f["checkpoint/meta"][...]
+        slot = int(np.argmax(meta[:, 1]))
+        return np.ascontiguousarray(f[f"checkpoint/slot{slot}/q"][...])
+
+
 def best_time(f, repeat):
     """Best wall time and best process CPU time of `repeat` calls (CPU time is robust to other
     processes on a shared machine for 1-thread runs; wall time is what a step sees)."""
@@ -95,6 +110,7 @@ def numpy_contract(table: Table, q, a):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the global-Chebyshev designs")
+    ap.add_argument("--runs", nargs="*", default=[], help="run files whose latest checkpoint Q to time")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
     q6, a6, q, a = random_q_field(rng, N)
@@ -109,10 +125,11 @@ def main() -> None:
             designs.append((f"global Chebyshev, degree {deg}", fit.build_on(deg, np.array([0.0, 1.0]), np.array([0.0, 1.0]))))
         designs.append(("graded patches 16x16, degree 9",
                         fit.build_on(9, graded_breaks(4, 11), graded_breaks(4, 11))))
-    for deg in (5, 7):
-        designs.append((f"shipped patches {shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}, truncated to degree {deg}",
-                        fit.truncated(shipped, deg)))
-    designs.append((f"shipped: patches {shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}, degree {shipped.degree}", shipped))
+    patches = f"{shipped.coeffs.shape[0]}x{shipped.coeffs.shape[1]}"
+    shipped_d = shipped.metadata.get("total_degree", 2 * shipped.degree)
+    for d in (6, 7):
+        designs.append((f"shipped patches {patches}, terms i + j <= {d}", fit.triangle(shipped, d)))
+    designs.append((f"shipped: patches {patches}, degree {shipped.degree}, terms i + j <= {shipped_d}", shipped))
 
     activefiber.set_num_threads(1)
     t_np = best_time(lambda: numpy_contract(shipped, q[: m // 8], a[: m // 8]), 2)[1] * 8
@@ -129,6 +146,8 @@ def main() -> None:
     a2 = np.ascontiguousarray(np.stack([a6, a6[::-1]]))
     through, pair, smooth = {}, {}, {}
     q6s = smooth_q_field(N)
+    run_fields = [(Path(r).name, latest_q(r)) for r in args.runs]
+    from_runs = {name: {} for name, _ in run_fields}
     for threads in (1, 2):
         activefiber.set_num_threads(threads)
         core.contract(q6, a6)
@@ -138,6 +157,10 @@ def main() -> None:
         pair[threads] = (2 * m / wall / 1e6, cpu / wall)
         wall, cpu = best_time(lambda: core.contract(q6s, a6), 10)
         smooth[threads] = (m / wall / 1e6, cpu / wall)
+        for name, qr in run_fields:
+            ar = np.ascontiguousarray(rng.normal(size=qr.shape))
+            wall, cpu = best_time(lambda: core.contract(qr, ar), 10)
+            from_runs[name][threads] = (qr[0].size / wall / 1e6, cpu / wall, qr.shape[1])
     # Accuracy of the engine against the NumPy reference on the same field (same table).
     b6, _ = core.contract(q6, a6)
     ref = numpy_contract(shipped, q[:4096], a[:4096])
@@ -171,12 +194,17 @@ def main() -> None:
         "",
         "| threads | Q field | A fields per Q | M contractions / s (wall) | CPU time / wall time |",
         "|---:|---|---:|---:|---:|",
-        f"| 1 | random per point | 1 | {through[1][0]:.2f} | {through[1][1]:.2f} |",
+        f"| 1 | random per point | 1 (as the time step uses it) | {through[1][0]:.2f} | {through[1][1]:.2f} |",
         f"| 2 | random per point | 1 | {through[2][0]:.2f} | {through[2][1]:.2f} |",
-        f"| 1 | random per point | 2 (stacked, as the time step uses it) | {pair[1][0]:.2f} | {pair[1][1]:.2f} |",
+        f"| 1 | random per point | 2 (stacked) | {pair[1][0]:.2f} | {pair[1][1]:.2f} |",
         f"| 2 | random per point | 2 (stacked) | {pair[2][0]:.2f} | {pair[2][1]:.2f} |",
         f"| 1 | smooth over the box | 1 | {smooth[1][0]:.2f} | {smooth[1][1]:.2f} |",
         f"| 2 | smooth over the box | 1 | {smooth[2][0]:.2f} | {smooth[2][1]:.2f} |",
+    ]
+    for name, by_threads in from_runs.items():
+        for threads, (rate, ratio, n_run) in by_threads.items():
+            lines.append(f"| {threads} | latest checkpoint of `{name}` ({n_run}³) | 1 | {rate:.2f} | {ratio:.2f} |")
+    lines += [
         "",
         f"Target 20 M/s on 2 threads at max error 1e-10: "
         f"{'met' if through[2][0] >= 20 else 'not met'} ({through[2][0]:.1f} M/s wall).",

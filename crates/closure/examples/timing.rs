@@ -1,35 +1,45 @@
-//! Per-stage timing of the closure kernel on synthetic points: `cargo run --release --example timing`.
+//! Per-stage timing of the closure kernel: `cargo run --release -p activefiber-closure --example timing`.
+//!
+//! A synthetic table of the shipped size (27 x 27 patches, degree 9, terms i + j <= 8) on
+//! synthetic Q (random eigenvalues, small random off-diagonals), or on a Q field read from the
+//! raw little-endian f64 file `QFILE` (shape (6, m), e.g. a checkpoint's `q` written with
+//! numpy's `tofile`). Prints the best of many short batches (filters out preemption on a shared
+//! machine), in ns per point: the scalar eigen-decomposition and table, and `contract` (one A
+//! field) on 1 and 2 threads.
 use activefiber_closure::{sym_eigen, BinghamClosure, MomentTable};
 use std::time::Instant;
 
 fn main() {
-    let m = 1 << 14;
     let n = 10;
     let breaks: Vec<f64> = (0..=27).map(|i| i as f64 / 27.0).collect();
-    let coeffs = vec![1e-3; 27 * 27 * 3 * n * n];
+    let coeffs: Vec<f64> = (0..27 * 27 * 3 * n * n).map(|t| if (t / n) % n + t % n + 2 <= n { 1e-3 } else { 0.0 }).collect();
     let table = MomentTable::new(&breaks, &breaks, n - 1, &coeffs).unwrap();
     let closure = BinghamClosure::new(table.clone(), 1e-10).unwrap();
-    let mut q = vec![0.0; 6 * m];
-    let mut a = vec![0.0; 6 * m];
     let mut seed = 12345u64;
     let mut rnd = || {
         seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
-    for p in 0..m {
-        let (x, y, z) = (rnd() - 0.5, rnd() - 0.5, rnd() - 0.5);
-        let off = [0.05 * x, 0.05 * y, 0.05 * z];
-        let d0 = 0.2 + 0.5 * rnd();
-        let d1 = (1.0 - d0) * rnd();
-        let diag = [d0, d1, 1.0 - d0 - d1];
-        let vals = [diag[0], off[0], off[1], diag[1], off[2], diag[2]];
-        for k in 0..6 {
-            q[k * m + p] = vals[k];
-            a[k * m + p] = rnd();
+    let q: Vec<f64> = match std::env::var("QFILE") {
+        Ok(path) => std::fs::read(path).unwrap().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect(),
+        Err(_) => {
+            let m = 1 << 14;
+            let mut q = vec![0.0; 6 * m];
+            for p in 0..m {
+                let off = [0.05 * (rnd() - 0.5), 0.05 * (rnd() - 0.5), 0.05 * (rnd() - 0.5)];
+                let d0 = 0.2 + 0.5 * rnd();
+                let d1 = (1.0 - d0) * rnd();
+                let vals = [d0, off[0], off[1], d1, off[2], 1.0 - d0 - d1];
+                for k in 0..6 {
+                    q[k * m + p] = vals[k];
+                }
+            }
+            q
         }
-    }
+    };
+    let m = q.len() / 6;
+    let a: Vec<f64> = (0..6 * m).map(|_| rnd()).collect();
     let mut out = vec![0.0; 6 * m];
-    // Minimum over many short batches, to filter out preemption on a shared machine.
     let best = |f: &mut dyn FnMut()| {
         let mut best = f64::INFINITY;
         for _ in 0..30 {
@@ -57,7 +67,7 @@ fn main() {
         let t_all = best(&mut || {
             closure.contract(&q, &a, &mut out).unwrap();
         });
-        println!("ns/point, 1 thread: eigen {t_eig:.1}, table {t_tab:.1}, contract {t_all:.1} ({acc:.1})");
+        println!("ns/point, 1 thread: scalar eigen {t_eig:.1}, scalar table {t_tab:.1}, contract {t_all:.1} ({acc:.1})");
     });
     let pool2 = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     pool2.install(|| {

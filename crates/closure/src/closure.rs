@@ -4,9 +4,14 @@
 //! index permutations), so for symmetric A with `A' = Rᵀ A R`:
 //! `(S:A')_ii = Σ_k S_iikk A'_kk` and `(S:A')_ij = 2 S_iijj A'_ij` for `i ≠ j`; the result is
 //! rotated back with `R (S:A') Rᵀ`. No 81-component tensor is formed.
+//!
+//! The field kernel is written once over [`Real`] and runs on consecutive points a vector at a
+//! time: four with AVX2, one otherwise, chosen at run time. The single-point functions are the
+//! same code on `f64`, so every path agrees bitwise.
 
 use crate::eigen::{sym_eigen, Eigen};
 use crate::error::ClosureError;
+use crate::simd::{dot, sym_mul, Real};
 use crate::table::MomentTable;
 use rayon::prelude::*;
 
@@ -14,6 +19,8 @@ use rayon::prelude::*;
 const CHUNK: usize = 2048;
 /// Index pairs of the 6-component symmetric order xx, xy, xz, yy, yz, zz.
 const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+/// Stand-in for the lanes past the end of a field: the isotropic state (feasible).
+const FILL_Q: [f64; 6] = [1.0 / 3.0, 0.0, 0.0, 1.0 / 3.0, 0.0, 1.0 / 3.0];
 
 /// The Bingham closure from a fitted moment table.
 #[derive(Debug, Clone)]
@@ -22,35 +29,74 @@ pub struct BinghamClosure {
     tolerance: f64,
 }
 
-#[derive(Clone, Copy)]
-struct QPtr(*mut f64);
-unsafe impl Send for QPtr {}
-unsafe impl Sync for QPtr {}
-
 /// `Σ_k μ_k v_k v_kᵀ` in the 6-component order.
-#[inline]
-fn reassemble(e: &Eigen) -> [f64; 6] {
-    const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+#[inline(always)]
+fn reassemble<T: Real>(e: &Eigen<T>) -> [T; 6] {
     std::array::from_fn(|c| {
         let (i, j) = PAIRS[c];
-        (0..3).map(|k| e.values[k] * e.vectors[k][i] * e.vectors[k][j]).sum()
+        let (m, v) = (&e.values, &e.vectors);
+        m[0] * v[0][i] * v[0][j] + m[1] * v[1][i] * v[1][j] + m[2] * v[2][i] * v[2][j]
     })
 }
 
 /// Euclidean projection of descending `mu` onto the simplex `{μ ≥ 0, Σμ = 1}` (order kept).
-#[inline]
-fn project_simplex(mu: [f64; 3]) -> [f64; 3] {
+#[inline(always)]
+fn project_simplex<T: Real>(mu: [T; 3]) -> [T; 3] {
     const INV: [f64; 3] = [1.0, 0.5, 1.0 / 3.0];
-    let mut cum = 0.0;
-    let mut theta = 0.0;
+    let zero = T::splat(0.0);
+    let mut cum = zero;
+    let mut theta = zero;
     for j in 0..3 {
-        cum += mu[j];
+        cum = cum + mu[j];
         let t = (cum - 1.0) * INV[j];
-        if mu[j] - t > 0.0 {
-            theta = t;
+        theta = T::select((mu[j] - t).gt(zero), t, theta);
+    }
+    mu.map(|m| (m - theta).max(zero))
+}
+
+/// Raw views of the fields of one call, shared by its tasks.
+#[derive(Clone, Copy)]
+struct Fields {
+    /// `(6, m)`; written only when `write_back` (then it came from a `&mut`).
+    q: *mut f64,
+    /// `k` stacked `(6, m)` fields, and `out` alike.
+    a: *const f64,
+    out: *mut f64,
+    m: usize,
+    k: usize,
+    write_back: bool,
+}
+// SAFETY: the tasks of one call touch disjoint points (see `BinghamClosure::run`), and the call
+// outlives them.
+unsafe impl Send for Fields {}
+unsafe impl Sync for Fields {}
+
+/// Component `c` of the `len <= LANES` points from `p` of the field at `base`, padded with `fill`.
+///
+/// # Safety
+/// Those points must be in the field.
+#[inline(always)]
+unsafe fn load<T: Real>(base: *const f64, m: usize, c: usize, p: usize, len: usize, fill: f64) -> T {
+    unsafe {
+        let src = base.add(c * m + p);
+        if len == T::LANES { T::load(src) } else { T::from_lanes(|l| if l < len { *src.add(l) } else { fill }) }
+    }
+}
+
+/// # Safety
+/// As [`load`], for writing.
+#[inline(always)]
+unsafe fn store<T: Real>(base: *mut f64, m: usize, c: usize, p: usize, len: usize, v: T) {
+    unsafe {
+        let dst = base.add(c * m + p);
+        if len == T::LANES {
+            v.store(dst);
+        } else {
+            for l in 0..len {
+                *dst.add(l) = v.lane(l);
+            }
         }
     }
-    [(mu[0] - theta).max(0.0), (mu[1] - theta).max(0.0), (mu[2] - theta).max(0.0)]
 }
 
 impl BinghamClosure {
@@ -67,30 +113,29 @@ impl BinghamClosure {
         &self.table
     }
 
-    /// Eigen-decomposition, projected eigenvalues and whether the projection was needed.
-    #[inline]
-    fn frame(&self, q: &[f64; 6]) -> (Eigen, bool) {
+    /// Eigen-decomposition, projected eigenvalues and where the projection was needed.
+    #[inline(always)]
+    fn frame<T: Real>(&self, q: &[T; 6]) -> (Eigen<T>, T::Mask) {
         let mut e = sym_eigen(q);
         let v = e.values;
         // Written so that a non-finite Q also counts (its result is non-finite).
-        let feasible = v[2] >= -self.tolerance && (v[0] + v[1] + v[2] - 1.0).abs() <= self.tolerance;
-        let infeasible = !feasible;
+        let tol = T::splat(self.tolerance);
+        let feasible = T::and(v[2].ge(-tol), (v[0] + v[1] + v[2] - 1.0).abs().le(tol));
         e.values = project_simplex(v);
-        (e, infeasible)
+        (e, T::not(feasible))
     }
 
     /// `S_B(Q):A` for one point (Q, A and the result in the 6-component order); also whether Q
     /// was infeasible beyond the tolerance.
-    #[inline]
     pub fn contract_point(&self, q: &[f64; 6], a: &[f64; 6]) -> ([f64; 6], bool) {
-        let (e, infeasible) = self.frame(q);
+        let (e, bad) = self.frame(q);
         let s = self.table.moments(e.values);
-        (contract_frame(&e, &s, a), infeasible)
+        (contract_frame(&e, &s, a), bad)
     }
 
     /// The full fourth moment `S_ijkl` (81 values, C order) for one point, and the infeasible flag.
     pub fn fourth_moment_point(&self, q: &[f64; 6]) -> ([f64; 81], bool) {
-        let (e, infeasible) = self.frame(q);
+        let (e, bad) = self.frame(q);
         let s = self.table.moments(e.values);
         let mut out = [0.0; 81];
         // S_ijkl = (S : E_kl)_ij with E_kl the symmetric unit tensor of the pair (k, l).
@@ -105,7 +150,7 @@ impl BinghamClosure {
                 }
             }
         }
-        (out, infeasible)
+        (out, bad)
     }
 
     /// `out = S_B(Q):A` on structure-of-arrays fields of `m` points: `q`, `a` and `out` hold 6
@@ -119,78 +164,89 @@ impl BinghamClosure {
     /// two): `a` and `out` hold `K` stacked `(6, m)` fields, so the eigen-decomposition and the
     /// table are evaluated once per point for all of them. Returns the number of projected Q.
     pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
-        let m = q.len() / 6;
-        if q.len() != 6 * m {
-            return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m, points: m });
-        }
-        if m == 0 && a.is_empty() && out.is_empty() {
-            return Ok(0);
-        }
-        let k = a.len() / (6 * m.max(1));
-        if a.len() != 6 * m * k || k == 0 {
-            return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
-        }
-        if out.len() != a.len() {
-            return Err(ClosureError::Length { name: "out", got: out.len(), expected: a.len(), points: m });
-        }
-        let dst = SharedOut(out.as_mut_ptr());
-        let chunks = m.div_ceil(CHUNK);
-        let count = (0..chunks)
-            .into_par_iter()
-            .map(|chunk| {
-                let dst = &dst;
-                let mut projected = 0usize;
-                for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(m) {
-                    let qp = [q[p], q[m + p], q[2 * m + p], q[3 * m + p], q[4 * m + p], q[5 * m + p]];
-                    let (e, bad) = self.frame(&qp);
-                    let s = self.table.moments(e.values);
-                    projected += bad as usize;
-                    for f in 0..k {
-                        let base = 6 * m * f + p;
-                        let ap = [a[base], a[base + m], a[base + 2 * m], a[base + 3 * m], a[base + 4 * m], a[base + 5 * m]];
-                        let b = contract_frame(&e, &s, &ap);
-                        for (c, &bc) in b.iter().enumerate() {
-                            // SAFETY: index < out.len() (checked above); every chunk writes only
-                            // the points of its own range, so the writes of tasks are disjoint.
-                            unsafe { *dst.0.add(base + c * m) = bc };
-                        }
-                    }
-                }
-                projected
-            })
-            .sum();
-        Ok(count)
+        let k = check_lengths(q, a, out)?;
+        // The kernel never writes `q` without `write_back`.
+        Ok(self.run(Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: false }))
     }
 
-    /// As [`BinghamClosure::contract`], and every infeasible Q is replaced in `q` by its
+    /// As [`BinghamClosure::contract_many`], and every infeasible Q is replaced in `q` by its
     /// projection (same eigenvectors, eigenvalues projected onto the simplex), so the state the
     /// time step carries is the one the closure was evaluated on: the trace identity
-    /// `tr(S_B(Q):A) = Q:A` then holds exactly and `tr Q = 1` does not drift.
+    /// `tr(S_B(Q):A) = Q:A` then holds exactly and `tr Q = 1` does not drift. One pass.
     pub fn contract_projecting(&self, q: &mut [f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
-        let count = self.contract(q, a, out)?;
-        if count == 0 {
-            return Ok(0);
+        let k = check_lengths(q, a, out)?;
+        Ok(self.run(Fields { q: q.as_mut_ptr(), a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: true }))
+    }
+
+    /// Run the kernel over all points in fixed chunks, in parallel; the projection count.
+    fn run(&self, f: Fields) -> usize {
+        (0..f.m.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let (start, end) = (chunk * CHUNK, ((chunk + 1) * CHUNK).min(f.m));
+                // SAFETY: chunks are disjoint ranges of points, within the checked lengths.
+                unsafe { self.chunk_dispatch(&f, start, end) }
+            })
+            .sum()
+    }
+
+    /// The kernel on the vectors this processor has: four lanes with AVX2, else one. (AVX-512,
+    /// eight lanes or two vectors of them in flight, measured 10-30% slower on the machines we
+    /// run on, see `docs/closure.md`.)
+    ///
+    /// # Safety
+    /// `start..end` must be points of `f`, touched by no other task.
+    unsafe fn chunk_dispatch(&self, f: &Fields, start: usize, end: usize) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2(c: &BinghamClosure, f: &Fields, start: usize, end: usize) -> usize {
+                unsafe { c.chunk::<crate::simd::F64x4>(f, start, end) }
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return unsafe { avx2(self, f, start, end) };
+            }
         }
-        let m = q.len() / 6;
-        let qp = QPtr(q.as_mut_ptr());
-        (0..m.div_ceil(CHUNK)).into_par_iter().for_each(|chunk| {
-            let ptr = qp;
-            for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(m) {
-                // SAFETY: each chunk reads and writes only its own points `p` of the six
-                // component arrays of length m; chunks are disjoint.
-                unsafe {
-                    let point: [f64; 6] = std::array::from_fn(|c| *ptr.0.add(c * m + p));
-                    let (e, infeasible) = self.frame(&point);
-                    if infeasible {
-                        let projected = reassemble(&e);
-                        for (c, v) in projected.iter().enumerate() {
-                            *ptr.0.add(c * m + p) = *v;
-                        }
+        unsafe { self.chunk::<f64>(f, start, end) }
+    }
+
+    /// Points `start..end` a vector at a time; the last vector is padded with isotropic Q (whose
+    /// lanes are neither stored nor counted).
+    ///
+    /// # Safety
+    /// As [`BinghamClosure::chunk_dispatch`].
+    #[inline(always)]
+    unsafe fn chunk<T: Real>(&self, f: &Fields, start: usize, end: usize) -> usize {
+        let m = f.m;
+        let mut projected = 0;
+        let mut p = start;
+        while p < end {
+            let len = T::LANES.min(end - p);
+            let valid = (1u32 << len) - 1;
+            unsafe {
+                let q: [T; 6] = std::array::from_fn(|c| load(f.q, m, c, p, len, FILL_Q[c]));
+                let (e, bad) = self.frame(&q);
+                let s = self.table.moments(e.values);
+                let bad_bits = T::bits(bad) & valid;
+                projected += bad_bits.count_ones() as usize;
+                for field in 0..f.k {
+                    let a_base = f.a.add(6 * m * field);
+                    let a: [T; 6] = std::array::from_fn(|c| load(a_base, m, c, p, len, 0.0));
+                    let b = contract_frame(&e, &s, &a);
+                    for (c, &bc) in b.iter().enumerate() {
+                        store(f.out.add(6 * m * field), m, c, p, len, bc);
+                    }
+                }
+                if f.write_back && bad_bits != 0 {
+                    let fixed = reassemble(&e);
+                    for c in 0..6 {
+                        store(f.q, m, c, p, len, T::select(bad, fixed[c], q[c]));
                     }
                 }
             }
-        });
-        Ok(count)
+            p += len;
+        }
+        projected
     }
 
     /// Full fourth moments of `m` points: `q` structure-of-arrays `(6, m)`, `out` `(m, 81)`
@@ -217,46 +273,56 @@ impl BinghamClosure {
     }
 }
 
-/// The output pointer shared by the tasks of one call, which write disjoint points.
-struct SharedOut(*mut f64);
-// SAFETY: the tasks write disjoint indices (see `contract_many`) and the call outlives them.
-unsafe impl Sync for SharedOut {}
+/// The number `K` of stacked A fields, after checking that `q` is `(6, m)` and `a`, `out` are
+/// `(K, 6, m)`.
+fn check_lengths(q: &[f64], a: &[f64], out: &[f64]) -> Result<usize, ClosureError> {
+    let m = q.len() / 6;
+    if q.len() != 6 * m {
+        return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m, points: m });
+    }
+    if m == 0 && a.is_empty() && out.is_empty() {
+        return Ok(0);
+    }
+    let k = a.len() / (6 * m.max(1));
+    if a.len() != 6 * m * k || k == 0 {
+        return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
+    }
+    if out.len() != a.len() {
+        return Err(ClosureError::Length { name: "out", got: out.len(), expected: a.len(), points: m });
+    }
+    Ok(k)
+}
 
 /// Contract in the eigenframe of `e` with moments `s` and rotate back.
 #[inline(always)]
-fn contract_frame(e: &Eigen, s: &[[f64; 3]; 3], a: &[f64; 6]) -> [f64; 6] {
+fn contract_frame<T: Real>(e: &Eigen<T>, s: &[[T; 3]; 3], a: &[T; 6]) -> [T; 6] {
     let v = &e.vectors;
     // A' = Rᵀ A R, with R's columns the eigenvectors: A'_kl = v_k · A v_l.
-    let av = [
-        crate::eigen::sym_mul(a, v[0]),
-        crate::eigen::sym_mul(a, v[1]),
-        crate::eigen::sym_mul(a, v[2]),
-    ];
-    let d = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
-    let a00 = d(v[0], av[0]);
-    let a11 = d(v[1], av[1]);
-    let a22 = d(v[2], av[2]);
-    let a01 = d(v[0], av[1]);
-    let a02 = d(v[0], av[2]);
-    let a12 = d(v[1], av[2]);
+    let av = [sym_mul(a, v[0]), sym_mul(a, v[1]), sym_mul(a, v[2])];
+    let a00 = dot(v[0], av[0]);
+    let a11 = dot(v[1], av[1]);
+    let a22 = dot(v[2], av[2]);
+    let a01 = dot(v[0], av[1]);
+    let a02 = dot(v[0], av[2]);
+    let a12 = dot(v[1], av[2]);
     let b00 = s[0][0] * a00 + s[0][1] * a11 + s[0][2] * a22;
     let b11 = s[1][0] * a00 + s[1][1] * a11 + s[1][2] * a22;
     let b22 = s[2][0] * a00 + s[2][1] * a11 + s[2][2] * a22;
-    let b01 = 2.0 * s[0][1] * a01;
-    let b02 = 2.0 * s[0][2] * a02;
-    let b12 = 2.0 * s[1][2] * a12;
+    let b01 = s[0][1] * 2.0 * a01;
+    let b02 = s[0][2] * 2.0 * a02;
+    let b12 = s[1][2] * 2.0 * a12;
     // B = R B' Rᵀ: first C = B' Rᵀ (row k of C is Σ_l B'_kl v_l), then B_ij = Σ_k v_k[i] C_kj.
-    let row = |d: f64, x: f64, y: f64, vx: [f64; 3], vy: [f64; 3], vd: [f64; 3]| {
+    #[inline(always)]
+    fn row<T: Real>(d: T, x: T, y: T, vx: [T; 3], vy: [T; 3], vd: [T; 3]) -> [T; 3] {
         [d * vd[0] + x * vx[0] + y * vy[0], d * vd[1] + x * vx[1] + y * vy[1], d * vd[2] + x * vx[2] + y * vy[2]]
-    };
+    }
     let c0 = row(b00, b01, b02, v[1], v[2], v[0]);
     let c1 = row(b11, b01, b12, v[0], v[2], v[1]);
     let c2 = row(b22, b02, b12, v[0], v[1], v[2]);
-    let mut out = [0.0; 6];
-    for (c, &(i, j)) in PAIRS.iter().enumerate() {
-        out[c] = v[0][i] * c0[j] + v[1][i] * c1[j] + v[2][i] * c2[j];
-    }
-    out
+    std::array::from_fn(|c| {
+        let (i, j) = PAIRS[c];
+        v[0][i] * c0[j] + v[1][i] * c1[j] + v[2][i] * c2[j]
+    })
 }
 
 #[cfg(test)]
@@ -385,6 +451,60 @@ mod tests {
             c.contract(&q, &a[6 * m * f..6 * m * (f + 1)], &mut one).unwrap();
             assert_eq!(&both[6 * m * f..6 * m * (f + 1)], &one[..]);
         }
+    }
+
+    /// A table with random coefficients on the triangle i + j <= 5 (degree 4 per variable plus a
+    /// zero square corner), on uneven patches, so lanes land in different patches.
+    fn random_table() -> MomentTable {
+        let n = 6;
+        let (rb, sb) = ([0.0, 0.3, 0.7, 0.95, 1.0], [0.0, 0.45, 0.8, 1.0]);
+        let mut seed = 7u64;
+        let coeffs: Vec<f64> = (0..4 * 3 * 3 * n * n)
+            .map(|t| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let (i, j) = ((t / n) % n, t % n);
+                if i + j <= 5 { 1e-2 * ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) } else { 0.0 }
+            })
+            .collect();
+        MomentTable::new(&rb, &sb, n - 1, &coeffs).unwrap()
+    }
+
+    #[test]
+    fn field_kernel_equals_point_kernel_bitwise() {
+        // Runs of nearby Q (lanes sharing a patch) and scattered Q (lanes in different patches),
+        // a length that leaves a partial last vector, and infeasible points.
+        let c = BinghamClosure::new(random_table(), 1e-12).unwrap();
+        let m = 4099;
+        let mut q = vec![0.0; 6 * m];
+        let mut a = vec![0.0; 12 * m];
+        for p in 0..m {
+            let t = p as f64;
+            let (l1, l2) = if p % 64 < 32 { (0.5 + 1e-4 * (t * 0.01).sin(), 0.3) } else { (0.34 + 0.6 * ((t * 0.77).sin() * 0.5 + 0.5), 0.1 + 0.1 * (t * 1.3).cos()) };
+            let l3 = if p % 97 == 5 { -0.05 } else { 1.0 - l1 - l2 };
+            let qp = rotated([l1, l2.min(l1), l3], t * 0.37);
+            for k in 0..6 {
+                q[k * m + p] = qp[k];
+                a[k * m + p] = (t * 0.1 + k as f64).sin();
+                a[6 * m + k * m + p] = (t * 0.2 - k as f64).cos();
+            }
+        }
+        let mut out = vec![0.0; 12 * m];
+        let mut projected_q = q.clone();
+        let count = c.contract_projecting(&mut projected_q, &a, &mut out).unwrap();
+        let mut expect_count = 0;
+        for p in 0..m {
+            let qp: [f64; 6] = std::array::from_fn(|k| q[k * m + p]);
+            for f in 0..2 {
+                let ap: [f64; 6] = std::array::from_fn(|k| a[6 * m * f + k * m + p]);
+                let (b, bad) = c.contract_point(&qp, &ap);
+                for k in 0..6 {
+                    assert_eq!(out[6 * m * f + k * m + p].to_bits(), b[k].to_bits(), "point {p}, field {f}, component {k}");
+                }
+                expect_count += (bad && f == 0) as usize;
+            }
+        }
+        assert_eq!(count, expect_count);
+        assert!(count > 30);
     }
 
     #[test]

@@ -1,46 +1,44 @@
 //! Eigen-decomposition of a symmetric 3x3 matrix, robust to repeated eigenvalues.
 //!
-//! The eigenvalues come from the trigonometric formula; the eigenvector of whichever extreme
-//! eigenvalue is further from the middle one (so its gap is at least a quarter of the spread) is
+//! The extreme eigenvalue furthest from the middle one comes from Newton on the depressed cubic
+//! (no trigonometry); its eigenvector (its gap is at least a quarter of the spread) is
 //! the largest cross product of two rows of `Q - λI`; the other two come from an exact Jacobi
 //! rotation of Q restricted to the orthogonal complement. The vectors are orthonormal to
-//! round-off for any spectrum, including `λ1 = λ2`, `λ2 = λ3` and `Q ∝ I`.
+//! round-off for any spectrum, including `λ1 = λ2`, `λ2 = λ3` and `Q ∝ I`. Written over
+//! [`Real`] with branches as selects, so the closure kernel decomposes several points at once.
+
+use crate::simd::{cross, dot, scale, select3, sym_mul as sym_mul_t, Real, Vec3};
 
 /// Eigenvalues in descending order and the matching orthonormal eigenvectors (`vectors[k]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Eigen {
-    pub values: [f64; 3],
-    pub vectors: [[f64; 3]; 3],
+pub struct Eigen<T = f64> {
+    pub values: [T; 3],
+    pub vectors: [Vec3<T>; 3],
 }
 
-#[inline]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-#[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
+/// Power-series coefficients (in ρ, on [0, 1]) of a degree-8 fit of `2 cos(acos(ρ)/3)`, the
+/// largest root of `x³ - 3x = 2ρ`; max error 8.5e-9 (Chebyshev least squares).
+const ROOT_FIT: [f64; 9] = [
+    1.732050816082167,
+    0.333_332_535_423_973_34,
+    -0.096_206_550_542_126_87,
+    0.049_197_677_066_983_62,
+    -0.030_190_559_198_315_956,
+    0.018_744_165_605_266_833,
+    -0.009_859_050_384_626_308,
+    0.003_542_755_588_713_062_5,
+    -0.000_611_795_886_913_952,
+];
 
 /// `Q v` for Q in the 6-component order xx, xy, xz, yy, yz, zz.
 #[inline]
 pub fn sym_mul(q: &[f64; 6], v: [f64; 3]) -> [f64; 3] {
-    [
-        q[0] * v[0] + q[1] * v[1] + q[2] * v[2],
-        q[1] * v[0] + q[3] * v[1] + q[4] * v[2],
-        q[2] * v[0] + q[4] * v[1] + q[5] * v[2],
-    ]
+    sym_mul_t(q, v)
 }
 
 /// Unit eigenvector of the simple eigenvalue `l`: the largest cross product of rows of `Q - l I`.
-#[inline]
-fn isolated_vector(q: &[f64; 6], l: f64) -> [f64; 3] {
+#[inline(always)]
+fn isolated_vector<T: Real>(q: &[T; 6], l: T) -> Vec3<T> {
     let r0 = [q[0] - l, q[1], q[2]];
     let r1 = [q[1], q[3] - l, q[4]];
     let r2 = [q[2], q[4], q[5] - l];
@@ -48,78 +46,89 @@ fn isolated_vector(q: &[f64; 6], l: f64) -> [f64; 3] {
     let c02 = cross(r0, r2);
     let c12 = cross(r1, r2);
     let (n01, n02, n12) = (dot(c01, c01), dot(c02, c02), dot(c12, c12));
-    let (c, n) = if n01 >= n02 && n01 >= n12 {
-        (c01, n01)
-    } else if n02 >= n12 {
-        (c02, n02)
-    } else {
-        (c12, n12)
-    };
-    scale(c, 1.0 / n.sqrt())
+    let first = T::and(n01.ge(n02), n01.ge(n12));
+    let second = n02.ge(n12);
+    let c = select3(first, c01, select3(second, c02, c12));
+    let n = T::select(first, n01, T::select(second, n02, n12));
+    scale(c, T::splat(1.0) / n.sqrt())
 }
 
 /// A unit vector orthogonal to the unit vector `w`.
-#[inline]
-fn orthogonal(w: [f64; 3]) -> [f64; 3] {
-    let u = if w[0].abs() > w[1].abs() {
-        [-w[2], 0.0, w[0]]
-    } else {
-        [0.0, w[2], -w[1]]
-    };
-    scale(u, 1.0 / dot(u, u).sqrt())
+#[inline(always)]
+fn orthogonal<T: Real>(w: Vec3<T>) -> Vec3<T> {
+    let zero = T::splat(0.0);
+    let u = select3(w[0].abs().gt(w[1].abs()), [-w[2], zero, w[0]], [zero, w[2], -w[1]]);
+    scale(u, T::splat(1.0) / dot(u, u).sqrt())
 }
 
-/// Eigen-decomposition of the symmetric matrix `q` (order xx, xy, xz, yy, yz, zz).
-#[inline]
-pub fn sym_eigen(q: &[f64; 6]) -> Eigen {
-    let mean = (q[0] + q[3] + q[5]) / 3.0;
+/// Eigen-decomposition of the symmetric matrix `q` (order xx, xy, xz, yy, yz, zz), for one
+/// matrix (`T = f64`) or one per lane of a vector type.
+#[inline(always)]
+pub fn sym_eigen<T: Real>(q: &[T; 6]) -> Eigen<T> {
+    let (zero, one) = (T::splat(0.0), T::splat(1.0));
+    let mean = (q[0] + q[3] + q[5]) * (1.0 / 3.0);
     let (a, b, c) = (q[0] - mean, q[3] - mean, q[5] - mean);
     let off = q[1] * q[1] + q[2] * q[2] + q[4] * q[4];
-    let p2 = a * a + b * b + c * c + 2.0 * off;
-    if p2 == 0.0 {
-        return Eigen { values: [mean; 3], vectors: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] };
-    }
-    let p = (p2 / 6.0).sqrt();
+    let p2 = a * a + b * b + c * c + off * 2.0;
+    // Q = mean I: any orthonormal frame; computed on a stand-in p and replaced at the end.
+    let scalar = p2.eq(zero);
+    let p = (T::select(scalar, one, p2) * (1.0 / 6.0)).sqrt();
     let det = a * (b * c - q[4] * q[4]) - q[1] * (q[1] * c - q[4] * q[2]) + q[2] * (q[1] * q[4] - b * q[2]);
-    let r = (0.5 * det / (p * p * p)).clamp(-1.0, 1.0);
+    let r = (det * 0.5 / (p * p * p)).clamp(-1.0, 1.0);
     // The eigenvalues of B = (Q - mean I)/p solve x³ - 3x = 2r. The extreme one furthest from the
     // middle is the largest root of x³ - 3x = 2|r|, in [√3, 2], for the top eigenvalue when r ≥ 0
-    // and the bottom one (negated) otherwise. On that interval f' = 3x² - 3 ≥ 6, so Newton from a
-    // quadratic guess (error < 5e-3) reaches round-off in three steps, without trigonometry.
+    // and the bottom one (negated) otherwise. On that interval f' = 3x² - 3 ≥ 6, so one Newton
+    // step from a degree-8 polynomial fit of the root (error < 1e-8) reaches round-off, without
+    // trigonometry and with one division (the kernel is bound by its divisions and roots).
     let rho = r.abs();
-    let mut x = 3f64.sqrt() + rho * (1.0 / 3.0 - 0.065_384_140_902_210_3 * rho);
-    for _ in 0..3 {
-        x -= (x * (x * x - 3.0) - 2.0 * rho) / (3.0 * (x * x - 1.0));
+    let mut x = T::splat(ROOT_FIT[8]);
+    for &c in ROOT_FIT[..8].iter().rev() {
+        x = x * rho + c;
     }
-    let top_isolated = r >= 0.0;
-    let (l1, l3) = (mean + p * x, mean - p * x);
-    let w = isolated_vector(q, if top_isolated { l1 } else { l3 });
+    x = x - (x * (x * x - 3.0) - rho * 2.0) / ((x * x - 1.0) * 3.0);
+    let top_isolated = r.ge(zero);
+    let w = isolated_vector(q, T::select(top_isolated, mean + p * x, mean - p * x));
     let u = orthogonal(w);
     let v = cross(w, u);
-    let (qu, qv) = (sym_mul(q, u), sym_mul(q, v));
+    let (qu, qv) = (sym_mul_t(q, u), sym_mul_t(q, v));
     let (auu, auv, avv) = (dot(u, qu), dot(u, qv), dot(v, qv));
     // The 2x2 block [[auu, auv], [auv, avv]]: eigenvalues mid ± rad, and the eigenvector of the
     // larger one written in the form without cancellation.
-    let half = 0.5 * (auu - avv);
-    let mid = 0.5 * (auu + avv);
+    let half = (auu - avv) * 0.5;
+    let mid = (auu + avv) * 0.5;
     let rad = (half * half + auv * auv).sqrt();
-    let (x, y) = if half >= 0.0 { (half + rad, auv) } else { (auv, rad - half) };
+    let half_ge = half.ge(zero);
+    let x = T::select(half_ge, half + rad, auv);
+    let y = T::select(half_ge, auv, rad - half);
     let norm = (x * x + y * y).sqrt();
-    let (x, y) = if norm > 0.0 { (x / norm, y / norm) } else { (1.0, 0.0) };
+    let spread = norm.gt(zero);
+    let inv = one / T::select(spread, norm, one);
+    let x = T::select(spread, x * inv, one);
+    let y = T::select(spread, y * inv, zero);
     let xh = [x * u[0] + y * v[0], x * u[1] + y * v[1], x * u[2] + y * v[2]];
     let xl = [x * v[0] - y * u[0], x * v[1] - y * u[1], x * v[2] - y * u[2]];
     let (eh, el) = (mid + rad, mid - rad);
-    let lw = dot(w, sym_mul(q, w));
-    if top_isolated {
-        Eigen { values: [lw, eh, el], vectors: [w, xh, xl] }
-    } else {
-        Eigen { values: [eh, el, lw], vectors: [xh, xl, w] }
+    let lw = dot(w, sym_mul_t(q, w));
+    let t = top_isolated;
+    let values = [T::select(t, lw, eh), T::select(t, eh, el), T::select(t, el, lw)];
+    let vectors = [select3(t, w, xh), select3(t, xh, xl), select3(t, xl, w)];
+    Eigen {
+        values: values.map(|v| T::select(scalar, mean, v)),
+        vectors: [
+            select3(scalar, [one, zero, zero], vectors[0]),
+            select3(scalar, [zero, one, zero], vectors[1]),
+            select3(scalar, [zero, zero, one], vectors[2]),
+        ],
     }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    }
 
     fn residual(q: &[f64; 6], e: &Eigen) -> f64 {
         let mut worst = 0.0f64;

@@ -14,6 +14,7 @@
 pub mod closure;
 pub mod eigen;
 mod error;
+pub mod simd;
 pub mod table;
 
 pub use closure::BinghamClosure;

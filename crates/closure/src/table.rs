@@ -8,10 +8,15 @@
 //! tensor exactly.
 
 use crate::error::ClosureError;
+use crate::simd::{Quad, Real};
 
 /// Largest supported polynomial degree per variable.
 pub const MAX_DEGREE: usize = 63;
 const S_ISO: [f64; 3] = [1.0 / 5.0, 1.0 / 15.0, 1.0 / 5.0];
+/// Stored coefficients per `(i, j)`: the three moments and a zero.
+const PAD: usize = 4;
+/// The widest [`Real`] type's lane count this module is ready for.
+const MAX_LANES: usize = 4;
 
 /// Piecewise Chebyshev table of the three fitted eigenframe moments.
 #[derive(Debug, Clone)]
@@ -19,7 +24,11 @@ pub struct MomentTable {
     r_axis: Axis,
     s_axis: Axis,
     n: usize,
-    /// Per patch `(ir, is)`: `n * n * 3` values ordered `[i][j][k]`.
+    /// Largest `i + j` of a nonzero coefficient: the terms kept form the triangle `i + j <= d`
+    /// (the file zeroes the terms whose sum is below its accuracy; see `closure/fit.py`).
+    total_degree: usize,
+    /// Per patch `(ir, is)`: the rows `i` of the triangle one after the other, each `[j][k]` with
+    /// k = 0, 1, 2 and a zero pad, so the three moments of one term are one 4-wide operation.
     coeffs: Vec<f64>,
 }
 
@@ -37,14 +46,78 @@ fn check_breaks(name: &'static str, b: &[f64]) -> Result<(), ClosureError> {
 
 /// Chebyshev values `T_0(x) .. T_{n-1}(x)`.
 #[inline(always)]
-fn chebyshev<const N: usize>(x: f64, n: usize, t: &mut [f64; N]) {
-    t[0] = 1.0;
+fn chebyshev<T: Real, const N: usize>(x: T, n: usize) -> [T; N] {
+    let mut t = [T::splat(0.0); N];
+    t[0] = T::splat(1.0);
     if n > 1 {
         t[1] = x;
     }
-    let x2 = 2.0 * x;
+    let x2 = x * 2.0;
     for i in 2..n {
         t[i] = x2 * t[i - 1] - t[i - 2];
+    }
+    t
+}
+
+/// Terms `j` kept in row `i` of the triangle `i + j <= d` of an `n x n` table.
+#[inline(always)]
+const fn row_len(n: usize, d: usize, i: usize) -> usize {
+    if i > d {
+        0
+    } else if d + 1 - i < n {
+        d + 1 - i
+    } else {
+        n
+    }
+}
+
+/// Terms kept per patch.
+const fn terms(n: usize, d: usize) -> usize {
+    let mut t = 0;
+    let mut i = 0;
+    while i < n {
+        t += row_len(n, d, i);
+        i += 1;
+    }
+    t
+}
+
+/// The size of a patch's series: `n` values per variable, the terms `i + j <= d`. A trait so
+/// that the shipped sizes are compile-time constants (the loops unroll) and the same code
+/// serves any other table at run time.
+trait Shape: Copy {
+    fn n(self) -> usize;
+    fn d(self) -> usize;
+}
+
+#[derive(Clone, Copy)]
+struct Fixed<const N: usize, const D: usize>;
+
+impl<const N: usize, const D: usize> Shape for Fixed<N, D> {
+    #[inline(always)]
+    fn n(self) -> usize {
+        N
+    }
+    #[inline(always)]
+    fn d(self) -> usize {
+        D
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Runtime {
+    n: usize,
+    d: usize,
+}
+
+impl Shape for Runtime {
+    #[inline(always)]
+    fn n(self) -> usize {
+        self.n
+    }
+    #[inline(always)]
+    fn d(self) -> usize {
+        self.d
     }
 }
 
@@ -82,7 +155,11 @@ impl Axis {
     /// Patch index and local coordinate in [-1, 1] of `x` in [0, 1].
     #[inline(always)]
     fn locate(&self, x: f64) -> (usize, f64) {
-        let c = ((x * LOOKUP as f64) as usize).min(LOOKUP - 1);
+        // The lookup cell of x clamped into [0, 1] (a NaN to 0), so the conversion needs none of
+        // the saturating `as` conversion's checks.
+        let xc = if x > 0.0 { x.min(1.0) } else { 0.0 };
+        // SAFETY: 0 <= xc * LOOKUP <= LOOKUP, finite.
+        let c = (unsafe { (xc * LOOKUP as f64).to_int_unchecked::<u32>() } as usize).min(LOOKUP - 1);
         let mut i = self.first[c] as usize;
         let last = self.breaks.len() - 2;
         while i < last && x >= self.breaks[i + 1] {
@@ -107,42 +184,114 @@ impl MomentTable {
         if coeffs.len() != expected {
             return Err(ClosureError::Coeffs { got: coeffs.len(), expected });
         }
-        let mut packed = vec![0.0; expected];
+        let source = |p: usize, k: usize, i: usize, j: usize| coeffs[p * 3 * n * n + (k * n + i) * n + j];
+        let mut total_degree = 0;
         for p in 0..patches {
             for k in 0..3 {
                 for i in 0..n {
                     for j in 0..n {
-                        packed[p * 3 * n * n + (i * n + j) * 3 + k] = coeffs[p * 3 * n * n + (k * n + i) * n + j];
+                        if source(p, k, i, j) != 0.0 {
+                            total_degree = total_degree.max(i + j);
+                        }
                     }
                 }
             }
         }
-        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, coeffs: packed })
+        let block = PAD * terms(n, total_degree);
+        let mut packed = vec![0.0; patches * block];
+        for p in 0..patches {
+            let mut t = p * block;
+            for i in 0..n {
+                for j in 0..row_len(n, total_degree, i) {
+                    for k in 0..3 {
+                        packed[t + k] = source(p, k, i, j);
+                    }
+                    t += PAD;
+                }
+            }
+        }
+        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, coeffs: packed })
     }
 
-    /// `Σ_ij c_kij T_i(x) T_j(y)` on the patch starting at `base`, for k = 0, 1, 2.
+    /// `Σ_{i+j<=D} c_kij T_i(x) T_j(y)` for k = 0, 1, 2 at one point of the patch whose terms
+    /// start at `c`, the three moments of a term in one [`Quad`].
+    ///
+    /// # Safety
+    /// `c` must point at a patch of `PAD * terms(N, D)` values.
     #[inline(always)]
-    fn patch_sum<const N: usize>(&self, base: usize, x: f64, y: f64) -> [f64; 3] {
-        let n = self.n;
-        let mut tx = [0.0; N];
-        let mut ty = [0.0; N];
-        chebyshev(x, n, &mut tx);
-        chebyshev(y, n, &mut ty);
-        let c = &self.coeffs[base..base + 3 * n * n];
-        let mut g = [0.0; 3];
+    unsafe fn point_sum<Q: Quad, S: Shape, const N: usize>(shape: S, c: *const f64, x: f64, y: f64) -> [f64; 3] {
+        let (n, d) = (shape.n(), shape.d());
+        let tx: [f64; N] = chebyshev(x, n);
+        let ty: [f64; N] = chebyshev(y, n);
+        let mut g = Q::zero();
+        let mut t = 0;
         for i in 0..n {
-            let row = &c[i * n * 3..(i + 1) * n * 3];
-            let mut acc = [0.0; 3];
-            for j in 0..n {
-                acc[0] += row[3 * j] * ty[j];
-                acc[1] += row[3 * j + 1] * ty[j];
-                acc[2] += row[3 * j + 2] * ty[j];
+            let mut acc = Q::zero();
+            for j in 0..row_len(n, d, i) {
+                acc = acc.add_mul(unsafe { Q::load(c.add(PAD * (t + j))) }, ty[j]);
             }
-            g[0] += tx[i] * acc[0];
-            g[1] += tx[i] * acc[1];
-            g[2] += tx[i] * acc[2];
+            g = g.add_mul(acc, tx[i]);
+            t += row_len(n, d, i);
+        }
+        g.first3()
+    }
+
+    /// The same sum for every lane of `T` on one patch they all share (the usual case on a grid,
+    /// where neighbouring points have nearby Q), vectorized over the lanes with the coefficients
+    /// broadcast. Per lane the operations and their order are those of `point_sum`, so the
+    /// result is bitwise equal.
+    ///
+    /// # Safety
+    /// As `point_sum`.
+    #[inline(always)]
+    unsafe fn shared_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, x: T, y: T) -> [T; 3] {
+        let (n, d) = (shape.n(), shape.d());
+        let tx: [T; N] = chebyshev(x, n);
+        let ty: [T; N] = chebyshev(y, n);
+        let zero = T::splat(0.0);
+        let mut g = [zero; 3];
+        let mut t = 0;
+        for i in 0..n {
+            let mut acc = [zero; 3];
+            for j in 0..row_len(n, d, i) {
+                for k in 0..3 {
+                    acc[k] = acc[k] + T::splat(unsafe { *c.add(PAD * (t + j) + k) }) * ty[j];
+                }
+            }
+            for k in 0..3 {
+                g[k] = g[k] + acc[k] * tx[i];
+            }
+            t += row_len(n, d, i);
         }
         g
+    }
+
+    /// The sums for all lanes, each at the patch starting at `bases[l]`; `N` bounds the degree.
+    #[inline(always)]
+    fn sums<T: Real, S: Shape, const N: usize>(&self, shape: S, bases: &[usize; MAX_LANES], x: &[f64; MAX_LANES], y: &[f64; MAX_LANES]) -> [T; 3] {
+        let (n, d) = (shape.n(), shape.d());
+        assert!(n <= N && PAD * terms(n, d) * self.patches() == self.coeffs.len());
+        assert!(bases[..T::LANES].iter().all(|&b| b < self.coeffs.len()));
+        let c = self.coeffs.as_ptr();
+        // SAFETY: every base starts a patch of `PAD * terms(n, d)` values (checked above).
+        unsafe {
+            if T::LANES > 1 && bases[1..T::LANES].iter().all(|&b| b == bases[0]) {
+                Self::shared_sum::<T, S, N>(shape, c.add(bases[0]), T::from_lanes(|l| x[l]), T::from_lanes(|l| y[l]))
+            } else {
+                let mut g = [[0.0; MAX_LANES]; 3];
+                for l in 0..T::LANES {
+                    let gl = Self::point_sum::<T::Quad, S, N>(shape, c.add(bases[l]), x[l], y[l]);
+                    for k in 0..3 {
+                        g[k][l] = gl[k];
+                    }
+                }
+                g.map(|gk| T::from_lanes(|l| gk[l]))
+            }
+        }
+    }
+
+    fn patches(&self) -> usize {
+        self.r_axis.patches() * self.s_axis.patches()
     }
 
     /// Polynomial degree per variable.
@@ -150,21 +299,42 @@ impl MomentTable {
         self.n - 1
     }
 
-    /// Eigenframe moments `S_iijj` (symmetric 3x3) for feasible ordered eigenvalues `mu`.
-    #[inline]
-    pub fn moments(&self, mu: [f64; 3]) -> [[f64; 3]; 3] {
+    /// Largest `i + j` of the terms evaluated.
+    pub fn total_degree(&self) -> usize {
+        self.total_degree
+    }
+
+    /// Eigenframe moments `S_iijj` (symmetric 3x3) for feasible ordered eigenvalues `mu`, for
+    /// one point (`T = f64`) or one per lane. The patch sums run lane by lane (each point has its
+    /// own patch), vectorized over the three moments; the rest over the lanes.
+    #[inline(always)]
+    pub fn moments<T: Real>(&self, mu: [T; 3]) -> [[T; 3]; 3] {
         let [m1, m2, m3] = mu;
-        let r = 1.0 - 3.0 * m3;
-        let den = m1 + m2 - 2.0 * m3;
-        let s = if den > 0.0 { ((m1 - m2) / den).clamp(0.0, 1.0) } else { 0.5 };
-        let (ir, x) = self.r_axis.locate(r);
-        let (is, y) = self.s_axis.locate(s);
-        let base = (ir * self.s_axis.patches() + is) * 3 * self.n * self.n;
-        // Small stack buffers for the usual degrees (zeroing 64-entry ones costs more than the sum).
-        let g = if self.n <= 16 { self.patch_sum::<16>(base, x, y) } else { self.patch_sum::<{ MAX_DEGREE + 1 }>(base, x, y) };
-        let s11 = S_ISO[0] + r * g[0];
-        let s12 = S_ISO[1] + r * g[1];
-        let s22 = S_ISO[2] + r * g[2];
+        let r = T::splat(1.0) - m3 * 3.0;
+        let den = m1 + m2 - m3 * 2.0;
+        let spread = den.gt(T::splat(0.0));
+        let s = T::select(spread, ((m1 - m2) / T::select(spread, den, T::splat(1.0))).clamp(0.0, 1.0), T::splat(0.5));
+        let (n, d) = (self.n, self.total_degree);
+        let block = PAD * terms(n, d);
+        let mut bases = [0usize; MAX_LANES];
+        let (mut xs, mut ys) = ([0.0; MAX_LANES], [0.0; MAX_LANES]);
+        for l in 0..T::LANES {
+            let (ir, x) = self.r_axis.locate(r.lane(l));
+            let (is, y) = self.s_axis.locate(s.lane(l));
+            (bases[l], xs[l], ys[l]) = ((ir * self.s_axis.patches() + is) * block, x, y);
+        }
+        // Unrolled for the shipped table and the variants of the work-precision benchmark; small
+        // buffers for the other usual sizes (zeroing 64-entry ones costs more than the sum).
+        let g: [T; 3] = match (n, d) {
+            (10, 8) => self.sums::<T, _, 10>(Fixed::<10, 8>, &bases, &xs, &ys),
+            (10, 7) => self.sums::<T, _, 10>(Fixed::<10, 7>, &bases, &xs, &ys),
+            (10, 18) => self.sums::<T, _, 10>(Fixed::<10, 18>, &bases, &xs, &ys),
+            _ if n <= 16 => self.sums::<T, _, 16>(Runtime { n, d }, &bases, &xs, &ys),
+            _ => self.sums::<T, _, { MAX_DEGREE + 1 }>(Runtime { n, d }, &bases, &xs, &ys),
+        };
+        let s11 = r * g[0] + S_ISO[0];
+        let s12 = r * g[1] + S_ISO[1];
+        let s22 = r * g[2] + S_ISO[2];
         let s13 = m1 - s11 - s12;
         let s23 = m2 - s12 - s22;
         let s33 = m3 - s13 - s23;
@@ -230,6 +400,26 @@ pub(crate) mod tests {
         let t_hi = MomentTable::new(&[0.0, 1.0], &[0.0, 1.0], hi, &c_hi).unwrap();
         let mu = [0.55, 0.3, 0.15];
         assert_eq!(t_lo.moments(mu), t_hi.moments(mu));
+    }
+
+    #[test]
+    fn zero_terms_beyond_the_triangle_are_skipped_exactly() {
+        // The same series stored dense (degree 3, all 16 terms) and with a zeroed corner: the
+        // evaluator keeps the triangle i + j <= 3 and gives the same moments.
+        let n = 4;
+        let dense: Vec<f64> = (0..3 * n * n).map(|t| 0.01 * (t as f64).sin()).collect();
+        let tri: Vec<f64> = dense.iter().enumerate().map(|(t, &v)| if (t / n) % n + t % n <= 3 { v } else { 0.0 }).collect();
+        let full = MomentTable::new(&[0.0, 1.0], &[0.0, 1.0], n - 1, &dense).unwrap();
+        let cut = MomentTable::new(&[0.0, 1.0], &[0.0, 1.0], n - 1, &tri).unwrap();
+        assert_eq!((full.total_degree(), cut.total_degree()), (6, 3));
+        let mu = [0.5, 0.3, 0.2];
+        let (r, s) = (1.0 - 3.0 * 0.2, 0.2 / 0.4);
+        let (x, y) = (2.0 * r - 1.0, 2.0 * s - 1.0);
+        let t = |k: usize, v: f64| (k as f64 * v.acos()).cos();
+        let g: f64 = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).filter(|&(i, j)| i + j <= 3).map(|(i, j)| tri[i * n + j] * t(i, x) * t(j, y)).sum();
+        assert!((cut.moments(mu)[0][0] - (0.2 + r * g)).abs() < 1e-15);
+        let g_full: f64 = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| dense[i * n + j] * t(i, x) * t(j, y)).sum();
+        assert!((full.moments(mu)[0][0] - (0.2 + r * g_full)).abs() < 1e-15);
     }
 
     #[test]
