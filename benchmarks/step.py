@@ -23,6 +23,9 @@ import numpy as np
 
 from _common import header, table, write
 
+BATCHES = 5
+
+
 def scene_for(kind: str, n: int, tmp: Path):
     from activefiber import Scene
 
@@ -56,10 +59,16 @@ def one(kind: str, n: int, threads: int, steps: int, cache: str) -> dict:
     setup = time.perf_counter() - t0
     sim.stepper.run(2)
     sim.stepper.diagnostics()
-    t0 = time.perf_counter()
-    sim.stepper.run(steps)
-    per_step = (time.perf_counter() - t0) / steps
-    phases = {k: v / steps for k, v in sim.stepper.diagnostics()["timings"].items()}
+    # Best of several batches: on a shared (virtual) machine single batches vary by tens of
+    # percent; the best batch is the closest to the code's own cost.
+    per_step, phases = np.inf, {}
+    for _ in range(BATCHES):
+        t0 = time.perf_counter()
+        sim.stepper.run(steps)
+        batch = (time.perf_counter() - t0) / steps
+        timings = sim.stepper.diagnostics()["timings"]
+        if batch < per_step:
+            per_step, phases = batch, {k: v / steps for k, v in timings.items()}
     info = sim.stepper.info
     sim.close()
     return {"setup": setup, "per_step": per_step, "phases": phases,
@@ -123,7 +132,9 @@ def main():
     notes = ("Periodic: the `periodic-suspension` scene (box 2π, no fiber). Sphere: the paper's parameters with "
              "β = 0.2 and φ = 0.15 (fiber, suspension, no-slip and anchoring constraints), box side 2.4 or the "
              "smallest that holds the sphere, dt at 0.9 of the fiber limit. 'setup' includes the fiber relaxation "
-             "and forming (or, on the second thread count, loading) the sphere's factors. Phases are per step.")
+             "and forming (or, on the second thread count, loading) the sphere's factors. Times per step are the "
+             f"best of {BATCHES} batches of --steps steps, with that batch's phases (the machine is a shared "
+             "virtual machine whose single batches vary by tens of percent).")
     text = header("Time per step", notes) + "\n" + table(cols, rows)
     text += "\n## Against a NumPy implementation of the same periodic step\n\n" + table(
         ["n", "NumPy ms/step", f"engine ms/step ({max(args.threads)} threads)", "speed-up"], base_rows)

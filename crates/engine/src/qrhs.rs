@@ -14,56 +14,76 @@ pub struct SuspensionParams {
     pub beta: f64,
 }
 
-/// The full matrix of a symmetric tensor stored in the order of `SYM_COMPONENTS`.
-#[inline]
-fn sym(s: &[f64; 6]) -> [[f64; 3]; 3] {
-    [[s[0], s[1], s[2]], [s[1], s[3], s[4]], [s[2], s[4], s[5]]]
+/// Component index in the order of `SYM_COMPONENTS` of the symmetric pair `(i, j)`.
+const fn sym_index(i: usize, j: usize) -> usize {
+    let (a, b) = if i <= j { (i, j) } else { (j, i) };
+    match (a, b) {
+        (0, 0) => 0,
+        (0, 1) => 1,
+        (0, 2) => 2,
+        (1, 1) => 3,
+        (1, 2) => 4,
+        _ => 5,
+    }
 }
 
-/// Point `p` of a structure-of-arrays field of `N` components over `size` points.
-#[inline]
-fn gather<const N: usize>(field: &[f64], size: usize, p: usize) -> [f64; N] {
-    std::array::from_fn(|c| field[c * size + p])
+/// Points `start..start + len` of component `c` of a field of `size` points per component.
+fn rows(f: &[f64], c: usize, size: usize, start: usize, len: usize) -> &[f64] {
+    &f[c * size + start..c * size + start + len]
 }
+
+/// Points per task: the 27 input rows of a chunk (about 200 KB) stay in cache while all six
+/// output components are formed; fixed, so results do not depend on the thread count.
+const CHUNK: usize = 1024;
 
 /// `H = Q + dt [ -u·∇Q + G·Q + Q·Gᵀ - 2 S:A + β (T·Q + Q·T) - 6 D_R (Q - I/3) ]` at every
 /// centre, where `A = E + βT` was contracted with the closure beforehand (`sa = S:A`, one
 /// contraction per point instead of two, by linearity) and `T = ττ` is the tangent tensor
 /// (`None` without a fiber). All fields are structure-of-arrays over `size` points:
 /// `q`, `adv`, `sa`, `t`, `out` with 6 components (order of `SYM_COMPONENTS`), `g` with 9.
+///
+/// Computed a chunk of points at a time, one output component at a time over contiguous rows
+/// (so the inner loops vectorize); the operations per point are in a fixed order.
 pub fn q_rhs(params: &SuspensionParams, dt: f64, q: &[f64], g: &[f64], adv: &[f64], sa: &[f64], t: Option<&[f64]>, out: &mut [f64]) {
     let size = q.len() / 6;
     assert!(g.len() == 9 * size && adv.len() == 6 * size && sa.len() == 6 * size && out.len() == 6 * size);
-    const CHUNK: usize = 4096;
+    assert!(t.is_none_or(|t| t.len() == 6 * size));
     let out_ptr = OutPtr(out.as_mut_ptr());
     (0..size.div_ceil(CHUNK)).into_par_iter().for_each(|chunk| {
         let o = out_ptr;
-        for p in chunk * CHUNK..((chunk + 1) * CHUNK).min(size) {
-            let qv: [f64; 6] = gather(q, size, p);
-            let qm = sym(&qv);
-            let gv: [f64; 9] = gather(g, size, p);
-            let tm = t.map(|t| sym(&gather::<6>(t, size, p)));
-            let mut h = [0.0; 6];
-            for (c, &(i, j)) in SYM_COMPONENTS.iter().enumerate() {
+        let (start, len) = (chunk * CHUNK, CHUNK.min(size - chunk * CHUNK));
+        let row = |f, c| rows(f, c, size, start, len);
+        let qr: [&[f64]; 6] = std::array::from_fn(|c| row(q, c));
+        let gr: [&[f64]; 9] = std::array::from_fn(|c| row(g, c));
+        let tr: Option<[&[f64]; 6]> = t.map(|t| std::array::from_fn(|c| row(t, c)));
+        for (c, &(i, j)) in SYM_COMPONENTS.iter().enumerate() {
+            // SAFETY: each chunk writes only its own points of component c; chunks are disjoint.
+            let h = unsafe { std::slice::from_raw_parts_mut(o.0.add(c * size + start), len) };
+            let (qik, qkj): ([&[f64]; 3], [&[f64]; 3]) = (std::array::from_fn(|k| qr[sym_index(i, k)]), std::array::from_fn(|k| qr[sym_index(k, j)]));
+            let (gik, gjk): ([&[f64]; 3], [&[f64]; 3]) = (std::array::from_fn(|k| gr[3 * i + k]), std::array::from_fn(|k| gr[3 * j + k]));
+            let (qc, ac, sc) = (qr[c], row(adv, c), row(sa, c));
+            let iso = if i == j { 1.0 / 3.0 } else { 0.0 };
+            for p in 0..len {
                 // (G·Q + Q·Gᵀ)_ij
                 let mut v = 0.0;
                 for k in 0..3 {
-                    v += gv[3 * i + k] * qm[k][j] + qm[i][k] * gv[3 * j + k];
+                    v += gik[k][p] * qkj[k][p] + qik[k][p] * gjk[k][p];
                 }
-                if let Some(tm) = &tm {
+                h[p] = v;
+            }
+            if let Some(tr) = &tr {
+                let (tik, tkj): ([&[f64]; 3], [&[f64]; 3]) = (std::array::from_fn(|k| tr[sym_index(i, k)]), std::array::from_fn(|k| tr[sym_index(k, j)]));
+                for p in 0..len {
                     let mut tq = 0.0;
                     for k in 0..3 {
-                        tq += tm[i][k] * qm[k][j] + qm[i][k] * tm[k][j];
+                        tq += tik[k][p] * qkj[k][p] + qik[k][p] * tkj[k][p];
                     }
-                    v += params.beta * tq;
+                    h[p] += params.beta * tq;
                 }
-                let iso = if i == j { 1.0 / 3.0 } else { 0.0 };
-                v += -adv[c * size + p] - 2.0 * sa[c * size + p] - 6.0 * params.d_r * (qv[c] - iso);
-                h[c] = qv[c] + dt * v;
             }
-            for c in 0..6 {
-                // SAFETY: each chunk writes only its own points; chunks are disjoint.
-                unsafe { *o.0.add(c * size + p) = h[c] };
+            for p in 0..len {
+                let v = h[p] + (-ac[p] - 2.0 * sc[p] - 6.0 * params.d_r * (qc[p] - iso));
+                h[p] = qc[p] + dt * v;
             }
         }
     });
