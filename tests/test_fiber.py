@@ -198,9 +198,9 @@ def test_fiber_length_gives_the_volume_fraction():
 def test_euler_time_step_limit_of_six_point_kernel():
     h = 2.4 / 64
     lim = fiber.euler_time_step_limit(h, K=10.0, E=1e-4)
-    assert lim["stretching"] == pytest.approx(80 * h**2 / 10, rel=1e-14)
+    assert lim["stretching"] == pytest.approx(50 * h**2 / 10, rel=1e-14)
     assert lim["bending"] == pytest.approx(70 * h**4 / 1e-4, rel=1e-14)
-    assert lim["dt"] == pytest.approx(0.01125, rel=1e-12)
+    assert lim["dt"] == pytest.approx(0.00703125, rel=1e-12)
     assert fiber.euler_time_step_limit(h, K=0.0, E=1e-4)["stretching"] == math.inf
     with pytest.raises(ValueError, match="kernel"):
         fiber.euler_time_step_limit(h, 10.0, 1e-4, kernel="peskin4")

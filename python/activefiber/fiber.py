@@ -352,7 +352,7 @@ def n_segments(length: float, ds: float) -> int:
 def euler_time_step_limit(h: float, K: float, E: float, kernel: str = "bkp6") -> dict:
     """Forward-Euler time-step limits of the IB-advected fiber (DESIGN.md 2.5).
 
-    Linear-stability limits for the 6-point kernel: ``Δt < 80 h²/K`` (stretching; measured in the coupled step, the published 140 is too permissive here) and
+    Linear-stability limits for the 6-point kernel: ``Δt < 50 h²/K`` (stretching; measured in the coupled step up to n = 64, the published 140 is too permissive here) and
     ``Δt < 70 h⁴/E`` (bending), nearly independent of ``ds`` in ``[h/2, h]``. A zero modulus gives
     ``inf``.
 

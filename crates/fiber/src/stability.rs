@@ -4,7 +4,7 @@
 //! relax at rates set by the regularized mobility, of order `K/h²` (stretching) and `E/h⁴`
 //! (bending). The constants are the reported linear-stability limits of forward Euler with the
 //! 6-point kernel (`bkp6`), nearly independent of `Δs` between `h/2` and `h`:
-//! `Δt < 80 h²/K` (measured, see `BKP6_STRETCH`; 140 is published) and `Δt < 70 h⁴/E`.
+//! `Δt < 50 h²/K` (measured, see `BKP6_STRETCH`; 140 is published) and `Δt < 70 h⁴/E`.
 
 /// Forward-Euler limits in simulation time units; a modulus of zero gives `f64::INFINITY`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -21,10 +21,12 @@ impl EulerLimit {
 }
 
 /// Stretching constant of the 6-point kernel limit `Δt < C_K h²/K`.
-/// Measured in the coupled step (sphere, n = 40, Δs = h/2, bkp6): stable at Δt K/h² = 82,
-/// unstable at 102 (the fiber blows up within ~50 steps). The published 140 (DESIGN.md 2.5)
-/// holds for a free-space mobility, not for this scheme, so the limit used is 80.
-pub const BKP6_STRETCH: f64 = 80.0;
+/// Measured in the coupled step (the paper's sphere scene, Δs = h/2, bkp6), the threshold in
+/// units of h²/K falls with n: stable at 82 and unstable at 102 at n = 40, stable at 45 and
+/// unstable at 72 at n = 48, stable at 53 and unstable at 71 at n = 64 (the fiber blows up
+/// within 30 steps). The published 140 (DESIGN.md 2.5) holds for a free-space mobility, not for
+/// this scheme, so the limit used is 50.
+pub const BKP6_STRETCH: f64 = 50.0;
 /// Bending constant of the 6-point kernel limit `Δt < C_E h⁴/E`.
 pub const BKP6_BEND: f64 = 70.0;
 
@@ -42,8 +44,8 @@ mod tests {
     fn paper_scene_is_limited_by_stretching() {
         let h = 2.4 / 64.0;
         let lim = euler_time_step_limit(h, 10.0, 1e-4);
-        assert!((lim.stretching - 80.0 * h * h / 10.0).abs() < 1e-15);
-        assert!((lim.dt() - 0.01125).abs() < 1e-12);
+        assert!((lim.stretching - 50.0 * h * h / 10.0).abs() < 1e-15);
+        assert!((lim.dt() - 0.00703125).abs() < 1e-12);
         assert!(lim.bending > 50.0 * lim.stretching);
     }
 }
