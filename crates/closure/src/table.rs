@@ -27,6 +27,8 @@ pub struct MomentTable {
     /// Largest `i + j` of a nonzero coefficient: the terms kept form the triangle `i + j <= d`
     /// (the file zeroes the terms whose sum is below its accuracy; see `closure/fit.py`).
     total_degree: usize,
+    /// Values stored per patch, `PAD * terms(n, total_degree)`.
+    block: usize,
     /// Per patch `(ir, is)`: the rows `i` of the triangle one after the other, each `[j][k]` with
     /// k = 0, 1, 2 and a zero pad, so the three moments of one term are one 4-wide operation.
     coeffs: Vec<f64>,
@@ -210,7 +212,7 @@ impl MomentTable {
                 }
             }
         }
-        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, coeffs: packed })
+        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, block, coeffs: packed })
     }
 
     /// `Σ_{i+j<=D} c_kij T_i(x) T_j(y)` for k = 0, 1, 2 at one point of the patch whose terms
@@ -269,11 +271,11 @@ impl MomentTable {
     /// The sums for all lanes, each at the patch starting at `bases[l]`; `N` bounds the degree.
     #[inline(always)]
     fn sums<T: Real, S: Shape, const N: usize>(&self, shape: S, bases: &[usize; MAX_LANES], x: &[f64; MAX_LANES], y: &[f64; MAX_LANES]) -> [T; 3] {
-        let (n, d) = (shape.n(), shape.d());
-        assert!(n <= N && PAD * terms(n, d) * self.patches() == self.coeffs.len());
-        assert!(bases[..T::LANES].iter().all(|&b| b < self.coeffs.len()));
+        debug_assert!(shape.n() <= N && PAD * terms(shape.n(), shape.d()) == self.block);
+        debug_assert!(bases[..T::LANES].iter().all(|&b| b + self.block <= self.coeffs.len()));
         let c = self.coeffs.as_ptr();
-        // SAFETY: every base starts a patch of `PAD * terms(n, d)` values (checked above).
+        // SAFETY: every base is `patch * block` for a patch index from `Axis::locate` (below the
+        // patch count), and `coeffs` holds `patches * block` values (`MomentTable::new`).
         unsafe {
             if T::LANES > 1 && bases[1..T::LANES].iter().all(|&b| b == bases[0]) {
                 Self::shared_sum::<T, S, N>(shape, c.add(bases[0]), T::from_lanes(|l| x[l]), T::from_lanes(|l| y[l]))
@@ -288,10 +290,6 @@ impl MomentTable {
                 g.map(|gk| T::from_lanes(|l| gk[l]))
             }
         }
-    }
-
-    fn patches(&self) -> usize {
-        self.r_axis.patches() * self.s_axis.patches()
     }
 
     /// Polynomial degree per variable.
@@ -314,8 +312,8 @@ impl MomentTable {
         let den = m1 + m2 - m3 * 2.0;
         let spread = den.gt(T::splat(0.0));
         let s = T::select(spread, ((m1 - m2) / T::select(spread, den, T::splat(1.0))).clamp(0.0, 1.0), T::splat(0.5));
-        let (n, d) = (self.n, self.total_degree);
-        let block = PAD * terms(n, d);
+        assert!(T::LANES <= MAX_LANES);
+        let (n, d, block) = (self.n, self.total_degree, self.block);
         let mut bases = [0usize; MAX_LANES];
         let (mut xs, mut ys) = ([0.0; MAX_LANES], [0.0; MAX_LANES]);
         for l in 0..T::LANES {
