@@ -96,3 +96,41 @@ def test_killed_writer_leaves_a_readable_file_and_a_resumable_checkpoint(tmp_pat
     w.close()
     with open_run(path) as run:
         assert run.frames == 6
+
+
+def test_a_reader_polling_a_file_being_written_never_fails(tmp_path):
+    # regression: a checkpoint's storage allocated after SWMR mode began lay past the end of file
+    # a concurrent reader had cached ("invalid dataset size"), and a reader arriving before SWMR
+    # mode found the file locked; CI hit the first through `open_run` polling a live run
+    import time
+
+    errors, reads = [], 0
+    for trial in range(3):
+        path = tmp_path / f"live{trial}.h5"
+        script = textwrap.dedent(f"""
+            import numpy as np
+            from activefiber.output import RunWriter
+            w = RunWriter({str(path)!r}, {LAYOUT!r}, "s", "v")
+            for i in range(100000):
+                w.write_frame(i, 0.1 * i, {{"fiber/X": np.zeros((5, 3)), "fields/Q_mid": np.zeros((6, 4, 4)),
+                                            "diagnostics/energy": 1.0, "timings/fiber": 0.0}})
+                if i % 3 == 0:
+                    w.write_checkpoint(i, 0.1 * i, {{"X": np.zeros((5, 3)), "Q": np.full((6, 4, 4, 4), i)}})
+            """)
+        proc = subprocess.Popen([sys.executable, "-c", script])
+        try:
+            deadline = time.time() + 30
+            while time.time() < deadline and not path.exists():
+                time.sleep(0.001)
+            stop = time.time() + 1.5
+            while time.time() < stop:
+                try:
+                    with open_run(path) as run:
+                        assert np.all(run.steps == np.arange(run.frames))
+                    reads += 1
+                except (OSError, KeyError) as e:
+                    errors.append(repr(e))
+        finally:
+            proc.kill()
+            proc.wait()
+    assert reads > 50 and not errors, (reads, errors[:3])

@@ -30,6 +30,15 @@ FORMAT = "activefiber-run"
 FORMAT_VERSION = 1
 
 
+#: The groups holding one row per frame.
+SERIES_GROUPS = ("frames", "fiber", "tracers", "fields", "diagnostics", "timings")
+
+
+def series_names(f: h5py.File) -> list[str]:
+    """Every per-frame dataset of a run file; the checkpoint group is never opened."""
+    return [f"{group}/{name}" for group in SERIES_GROUPS if group in f for name in f[group]]
+
+
 class OutputExistsError(FileExistsError):
     """The output file exists and neither resume nor overwrite was asked for."""
 
@@ -79,11 +88,16 @@ class RunWriter:
                 raise ValueError(f"{self.path}: no complete checkpoint to resume from")
             self._truncate(self.checkpoint["frames"])
         else:
+            # built under a temporary name and moved into place once in SWMR mode, so a reader
+            # polling for the file never finds it locked or half-created
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.f = h5py.File(self.path, "w", libver="latest")
+            creating = self.path.with_name(self.path.name + ".creating")
+            self.f = h5py.File(creating, "w", libver="latest")
             self._create(scene_toml, code_version)
             self.checkpoint = None
         self.f.swmr_mode = True
+        if not resume:
+            os.replace(creating, self.path)
 
     # ---- creation ---------------------------------------------------------------------------
     def _series(self, name, shape, dtype="f8", fill=np.nan):
@@ -109,7 +123,10 @@ class RunWriter:
         for slot in ("slot0", "slot1"):
             g = ck.create_group(slot)
             for name, (shape, dtype) in lay["state"].items():
-                g.create_dataset(name, shape=tuple(shape), dtype=dtype)
+                # storage allocated now, before SWMR mode: space allocated later (at the first
+                # checkpoint) lies past the end of file a concurrent reader has cached, and
+                # opening the dataset then fails with "invalid dataset size"
+                g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype))
         ck.create_dataset("meta", data=np.zeros((2, 4)))
         f.flush()
 
@@ -140,11 +157,9 @@ class RunWriter:
         self.f.flush()
 
     def _truncate(self, frames: int):
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and not name.startswith("checkpoint") and obj.shape[0] > frames:
-                obj.resize(frames, axis=0)
-
-        self.f.visititems(visit)
+        for name in series_names(self.f):
+            if self.f[name].shape[0] > frames:
+                self.f[name].resize(frames, axis=0)
 
     # ---- checkpoints ------------------------------------------------------------------------
     def _latest_checkpoint(self):
@@ -196,15 +211,10 @@ class Run:
         complete = np.flatnonzero(steps >= 0)
         self.frames = int(complete[-1] + 1) if complete.size else 0
         # a frame counts only if every series has its row
-        for name in self._series_names():
+        for name in series_names(self.f):
             self.frames = min(self.frames, self.f[name].shape[0])
         self.steps = steps[: self.frames]
         self.times = self.f["frames/time"][: self.frames]
-
-    def _series_names(self):
-        names = []
-        self.f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) and not n.startswith("checkpoint") else None)
-        return names
 
     @property
     def scene(self):
