@@ -125,11 +125,15 @@ def test_coupled_step_is_first_order_in_dt(tmp_path):
     assert 0.8 < order < 1.25, (e1, e2, order)
 
 
-def test_resume_equals_an_uninterrupted_run(tmp_path):
+# Quickstart (sphere) resumes bitwise. A periodic active suspension resumes to round-off: the
+# uninterrupted step forms the active force from the Q spectrum of the previous Q solve, the
+# resumed one from the checkpointed Q in real space.
+@pytest.mark.parametrize("name, tolerance", [("quickstart", 0.0), ("periodic-suspension", 1e-13)])
+def test_resume_equals_an_uninterrupted_run(tmp_path, name, tolerance):
     def scene(path, steps):
-        s = tiny("quickstart", tmp_path, steps=steps)
+        s = tiny(name, tmp_path, steps=steps)
         d = s.to_dict()
-        d["output"].update(path=str(path), checkpoint_every=4)
+        d["output"].update(path=str(path), checkpoint_every=4, fields="midplane")
         return Scene.from_dict(d)
 
     full = Simulation(scene(tmp_path / "full.h5", 8), cache_dir=tmp_path / "cache").run()
@@ -141,8 +145,11 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
     Simulation(scene(half, 8), resume=True, cache_dir=tmp_path / "cache").run()
     with open_run(full) as a, open_run(half) as b:
         np.testing.assert_array_equal(a.steps, b.steps)
-        np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
-        np.testing.assert_array_equal(a.field("Q_mid")[-1], b.field("Q_mid")[-1])
+        if a.fiber is not None:
+            np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
+        qa, qb = a.field("Q_mid")[-1], b.field("Q_mid")[-1]
+        assert np.abs(qa - qa.mean(axis=(1, 2), keepdims=True)).max() > 1e-4  # Q is not uniform
+        assert np.abs(qa - qb).max() <= tolerance
 
 
 def wait_for_frames(path, count, timeout=120.0):

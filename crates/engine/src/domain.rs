@@ -63,6 +63,19 @@ pub enum Flow {
 }
 
 impl Flow {
+    /// Periodic only: finish the flow from the active force spectra formed by
+    /// [`QSolver::solve_forming_active_force`], plus the face force `extra` if given.
+    pub fn solve_from_spectra(&mut self, extra: Option<&[f64]>, u: &mut [f64]) -> Result<(), EngineError> {
+        let Flow::Periodic(s) = self else {
+            return Err(EngineError::Invalid("the active force spectra exist only in a periodic box".into()));
+        };
+        match extra {
+            Some(f) => s.solve_adding(f, u),
+            None => s.solve_spectral(u, None),
+        }
+        .map_err(|e| EngineError::Invalid(e.to_string()))
+    }
+
     pub fn solve(&mut self, f: &[f64], u: &mut [f64]) -> Result<(), EngineError> {
         match self {
             Flow::Periodic(s) => s.solve(f, u, None).map_err(|e| EngineError::Invalid(e.to_string())),
@@ -103,6 +116,27 @@ impl QSolver {
                 solver.solve(h, &data.boundary_q, q);
                 Ok(())
             }
+        }
+    }
+
+    /// [`QSolver::solve`]; in a periodic box with a periodic flow and `sigma_a ≠ 0` it also
+    /// writes the spectra of the next step's active force `σ_a ∇·Q` into the flow solver, from
+    /// the Q spectra the solve computes anyway (saving that step three forward transforms and
+    /// the real-space divergence). Returns whether the spectra were formed.
+    pub fn solve_forming_active_force(&mut self, h: &[f64], q: &mut [f64], flow: Option<&mut Flow>, sigma_a: f64) -> Result<bool, EngineError> {
+        match (self, flow) {
+            (QSolver::Periodic { solver, kappa }, Some(Flow::Periodic(stokes))) if sigma_a != 0.0 => {
+                stokes.clear_force_spectra();
+                // the visited spectra are divided by n³; the Stokes solver wants them unnormalized
+                let factor = sigma_a * solver.grid().size() as f64;
+                solver
+                    .solve_visiting(h, *kappa, q, |c, spec| {
+                        stokes.add_tensor_divergence(c, spec, factor).expect("the Stokes and Helmholtz solvers share one grid")
+                    })
+                    .map_err(|e| EngineError::Invalid(e.to_string()))?;
+                Ok(true)
+            }
+            (this, _) => this.solve(h, q).map(|_| false),
         }
     }
 

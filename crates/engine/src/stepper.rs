@@ -60,6 +60,9 @@ pub struct Stepper {
     u: Vec<f64>,
     timers: PhaseTimers,
     projected: u64,
+    /// The flow solver holds the spectra of `σ_a ∇·Q` for the current Q (formed by the last
+    /// periodic Q solve); anything else that changes Q clears this.
+    active_force_formed: bool,
 }
 
 impl Stepper {
@@ -73,7 +76,7 @@ impl Stepper {
             return Err(EngineError::Invalid("a scene with a fiber or an active suspension needs a flow solver".into()));
         }
         let size = grid.size();
-        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0 };
+        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false };
         st.refresh()?;
         Ok(st)
     }
@@ -145,6 +148,7 @@ impl Stepper {
         }
         self.step = step;
         self.time = time;
+        self.active_force_formed = false;
         self.refresh()
     }
 
@@ -165,8 +169,14 @@ impl Stepper {
         let timers = &mut self.timers;
         let beta = self.suspension.as_ref().map_or(0.0, |s| s.params.beta);
         // 1-2. Forces and the flow.
+        let formed = std::mem::take(&mut self.active_force_formed);
         if let Some(flow) = self.flow.as_mut() {
             match self.suspension.as_mut() {
+                _ if formed => {
+                    if self.fiber.is_some() {
+                        self.force.fill(0.0);
+                    }
+                }
                 Some(s) if s.params.sigma_a != 0.0 => timers.time(Phase::Pointwise, || {
                     let src: &[f64] = match s.solver.inside() {
                         Some(inside) => {
@@ -190,7 +200,12 @@ impl Stepper {
             }
             let phase = if matches!(flow, Flow::Sphere(_)) { Phase::Constrained } else { Phase::Transforms };
             let (force, u) = (&self.force, &mut self.u);
-            timers.time(phase, || flow.solve(force, u))?;
+            if formed {
+                let extra = self.fiber.is_some().then_some(force.as_slice());
+                timers.time(phase, || flow.solve_from_spectra(extra, u))?;
+            } else {
+                timers.time(phase, || flow.solve(force, u))?;
+            }
         }
         // 3. Lagrangian points move with the current velocity.
         if let Some(fiber) = self.fiber.as_mut() {
@@ -215,8 +230,9 @@ impl Stepper {
                 s.solver.prepare_rhs(&mut s.h);
             });
             let phase = if s.solver.inside().is_some() { Phase::Constrained } else { Phase::Transforms };
-            let Suspension { solver, h, q, .. } = s;
-            timers.time(phase, || solver.solve(h, q))?;
+            let Suspension { solver, h, q, params, .. } = s;
+            let flow = self.flow.as_mut();
+            self.active_force_formed = timers.time(phase, || solver.solve_forming_active_force(h, q, flow, params.sigma_a))?;
         }
         self.step += 1;
         self.time = self.step as f64 * dt;

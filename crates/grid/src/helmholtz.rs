@@ -29,6 +29,10 @@ impl HelmholtzSolver {
 
     /// Solve for every field stacked in `g` (a multiple of n³ values) into `phi`.
     pub fn solve(&mut self, g: &[f64], kappa: f64, phi: &mut [f64]) -> Result<(), GridError> {
+        self.solve_visiting(g, kappa, phi, |_, _| {})
+    }
+
+    fn check(&self, g: &[f64], kappa: f64, phi: &[f64]) -> Result<(), GridError> {
         if !(kappa.is_finite() && kappa >= 0.0) {
             return Err(GridError::BadKappa(kappa));
         }
@@ -36,9 +40,20 @@ impl HelmholtzSolver {
         if g.is_empty() || g.len() % size != 0 || phi.len() != g.len() {
             return Err(GridError::Shape { name: "g", got: vec![g.len()], expected: vec![size] });
         }
-        for (src, dst) in g.chunks(size).zip(phi.chunks_mut(size)) {
+        Ok(())
+    }
+
+    /// [`HelmholtzSolver::solve`], also handing each field's solution spectrum to `visit`
+    /// (field index, spectrum of φ divided by n³) before it is transformed back: a caller that
+    /// needs a linear function of the solution's spectrum gets it without a forward transform.
+    pub fn solve_visiting(&mut self, g: &[f64], kappa: f64, phi: &mut [f64], mut visit: impl FnMut(usize, &[Complex])) -> Result<(), GridError> {
+        self.check(g, kappa, phi)?;
+        let size = self.grid.size();
+        for (field, (src, dst)) in g.chunks(size).zip(phi.chunks_mut(size)).enumerate() {
             self.fft.forward(src, &mut self.spec);
-            self.finish(kappa, dst);
+            self.apply_symbol(kappa);
+            visit(field, &self.spec);
+            self.fft.inverse(&mut self.spec, dst);
         }
         Ok(())
     }
@@ -59,11 +74,13 @@ impl HelmholtzSolver {
         if phi.len() != size {
             return Err(GridError::Shape { name: "phi", got: vec![phi.len()], expected: vec![size] });
         }
-        self.finish(kappa, phi);
+        self.apply_symbol(kappa);
+        self.fft.inverse(&mut self.spec, phi);
         Ok(())
     }
 
-    fn finish(&mut self, kappa: f64, dst: &mut [f64]) {
+    /// `spec ← spec / (n³ (1 + κ λ))`: the solution's spectrum, scaled for the inverse transform.
+    fn apply_symbol(&mut self, kappa: f64) {
         let n = self.grid.n();
         let m = self.fft.half();
         let scale = 1.0 / self.grid.size() as f64;
@@ -75,6 +92,5 @@ impl HelmholtzSolver {
                 }
             }
         });
-        self.fft.inverse(&mut self.spec, dst);
     }
 }

@@ -1,7 +1,7 @@
 //! Periodic Stokes solve `-Δu + ∇q = f`, `∇·u = 0` on the MAC grid, exact for the discrete
 //! operators: the discrete divergence of `u` vanishes to round-off.
 
-use crate::{Complex, Fft3, Grid, GridError, Symbols};
+use crate::{Complex, Fft3, Grid, GridError, Symbols, SYM_COMPONENTS};
 use rayon::prelude::*;
 
 /// Solver with plans, symbols and spectra built once; `solve` allocates nothing.
@@ -76,6 +76,62 @@ impl StokesSolver {
             }
         }
         self.finish(u, q);
+        Ok(())
+    }
+
+    /// Zero the force spectra, to accumulate terms into them with
+    /// [`StokesSolver::add_tensor_divergence`].
+    pub fn clear_force_spectra(&mut self) {
+        for s in &mut self.spec {
+            s.par_iter_mut().for_each(|v| *v = Complex::default());
+        }
+    }
+
+    /// Add `factor` times the spectrum of [`crate::operators::tensor_divergence`] of the
+    /// symmetric tensor field whose component `comp` ([`crate::SYM_COMPONENTS`] order) has the
+    /// unnormalized spectrum `spectrum` (the other components taken as zero). Summing this over
+    /// the six components gives the force spectrum of `factor · ∇·Q` without a transform: the
+    /// periodic step forms its active force from the Q spectrum its Helmholtz solve computed.
+    pub fn add_tensor_divergence(&mut self, comp: usize, spectrum: &[Complex], factor: f64) -> Result<(), GridError> {
+        let len = self.fft.spectrum_len();
+        if spectrum.len() != len || comp >= 6 {
+            return Err(GridError::Shape { name: "spectrum", got: vec![comp, spectrum.len()], expected: vec![6, len] });
+        }
+        let (n, m) = (self.grid.n(), self.fft.half());
+        let sym = &self.sym;
+        let (a, b) = SYM_COMPONENTS[comp];
+        // component (a, b) enters the force along a and, off the diagonal, along b
+        let targets: &[(usize, usize)] = if a == b { &[(a, a)] } else { &[(a, b), (b, a)] };
+        for &(d, e) in targets {
+            self.spec[d].par_chunks_mut(n * m).zip(spectrum.par_chunks(n * m)).enumerate().for_each(|(i, (dst, src))| {
+                for j in 0..n {
+                    for k in 0..m {
+                        let idx = [i, j, k];
+                        let symbol = if d == e { sym.grad[idx[d]] } else { sym.average[idx[d]] * sym.centred[idx[e]] };
+                        dst[j * m + k] += symbol * src[j * m + k] * factor;
+                    }
+                }
+            });
+        }
+        Ok(())
+    }
+
+    /// Finish a solve from the force spectra accumulated so far plus the face force `extra`
+    /// (3 · n³), which is transformed and added: the same result as [`StokesSolver::solve`] of
+    /// the total force. The spectra are consumed.
+    pub fn solve_adding(&mut self, extra: &[f64], u: &mut [f64]) -> Result<(), GridError> {
+        let size = self.grid.size();
+        for (name, len) in [("f", extra.len()), ("u", u.len())] {
+            if len != 3 * size {
+                return Err(GridError::Shape { name, got: vec![len], expected: vec![3 * size] });
+            }
+        }
+        for d in 0..3 {
+            // the pressure spectrum is free until `finish` and serves as the transform's output
+            self.fft.forward(&extra[d * size..(d + 1) * size], &mut self.pressure);
+            self.spec[d].par_iter_mut().zip(self.pressure.par_iter()).for_each(|(s, p)| *s += p);
+        }
+        self.finish(u, None);
         Ok(())
     }
 

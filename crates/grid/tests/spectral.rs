@@ -1,6 +1,6 @@
 //! The spectrum-level entry points finish the same solve as the field-level ones.
 
-use activefiber_grid::{Fft3, Grid, HelmholtzSolver, StokesSolver};
+use activefiber_grid::{operators, Complex, Fft3, Grid, HelmholtzSolver, StokesSolver};
 
 /// A rough deterministic field: a multiplicative hash of the index, in [-0.5, 0.5).
 fn field(len: usize, seed: u64) -> Vec<f64> {
@@ -46,4 +46,69 @@ fn test_helmholtz_solve_spectral_matches_solve() {
     s.solve_spectral(0.02, &mut phi2).unwrap();
     assert!(max_diff(&phi, &phi2) < 1e-15, "differs by {}", max_diff(&phi, &phi2));
     assert!(s.solve_spectral(-1.0, &mut phi2).is_err());
+}
+
+/// The active force's spectrum accumulated component by component equals the transform of the
+/// real-space tensor divergence: the two flows agree to round-off, with and without an extra
+/// (fiber) force.
+#[test]
+fn test_accumulated_tensor_divergence_matches_the_real_space_force() {
+    let n = 12;
+    let grid = Grid::new(n, 2.0).unwrap();
+    let size = grid.size();
+    let q = field(6 * size, 5);
+    let extra = field(3 * size, 11);
+    let sigma = -1.7;
+    let mut fft = Fft3::new(n);
+    let mut spec = vec![Complex::default(); fft.spectrum_len()];
+    let mut s = StokesSolver::new(grid);
+    for with_extra in [false, true] {
+        let mut force = vec![0.0; 3 * size];
+        operators::tensor_divergence(&grid, &q, &mut force);
+        for (f, e) in force.iter_mut().zip(&extra) {
+            *f = sigma * *f + if with_extra { *e } else { 0.0 };
+        }
+        let mut u1 = vec![0.0; 3 * size];
+        s.solve(&force, &mut u1, None).unwrap();
+        s.clear_force_spectra();
+        for c in 0..6 {
+            fft.forward(&q[c * size..(c + 1) * size], &mut spec);
+            s.add_tensor_divergence(c, &spec, sigma).unwrap();
+        }
+        let mut u2 = vec![0.0; 3 * size];
+        if with_extra {
+            s.solve_adding(&extra, &mut u2).unwrap();
+        } else {
+            s.solve_spectral(&mut u2, None).unwrap();
+        }
+        let scale = u1.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(scale > 1e-3);
+        assert!(max_diff(&u1, &u2) < 1e-14 * scale.max(1.0), "extra {with_extra}: u differs by {}", max_diff(&u1, &u2));
+    }
+    assert!(s.add_tensor_divergence(6, &spec, 1.0).is_err());
+    assert!(s.solve_adding(&extra[..size], &mut vec![0.0; 3 * size]).is_err());
+}
+
+/// `solve_visiting` returns the same solution as `solve` and shows each field's solution
+/// spectrum divided by n³.
+#[test]
+fn test_helmholtz_visit_sees_the_solution_spectrum() {
+    let n = 10;
+    let grid = Grid::new(n, 1.5).unwrap();
+    let size = grid.size();
+    let g = field(2 * size, 9);
+    let mut s = HelmholtzSolver::new(grid);
+    let mut phi = vec![0.0; 2 * size];
+    s.solve(&g, 0.03, &mut phi).unwrap();
+    let mut seen = vec![Vec::new(); 2];
+    let mut phi2 = vec![0.0; 2 * size];
+    s.solve_visiting(&g, 0.03, &mut phi2, |c, spec| seen[c] = spec.to_vec()).unwrap();
+    assert_eq!(phi, phi2);
+    let mut fft = Fft3::new(n);
+    let mut spec = vec![Complex::default(); fft.spectrum_len()];
+    for c in 0..2 {
+        fft.forward(&phi[c * size..(c + 1) * size], &mut spec);
+        let err = spec.iter().zip(&seen[c]).map(|(a, b)| (a - b * size as f64).norm()).fold(0.0, f64::max);
+        assert!(err < 1e-12, "field {c}: spectrum differs by {err}");
+    }
 }
