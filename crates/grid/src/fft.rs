@@ -129,40 +129,58 @@ impl Fft3 {
         let ptr = SpectrumPtr(spectrum.as_mut_ptr());
         self.scratch.par_iter_mut().enumerate().for_each(|(y, s)| {
             let p = ptr;
-            // SAFETY: task `y` touches only elements (x, y, kz) for its own y; tasks are disjoint
-            // and the spectrum outlives the parallel loop.
+            // SAFETY: task `y` touches only elements (x, y, kz) = `(x n + y) m + kz` for its own y
+            // (rows of stride n m starting at y m, m values each, the last ending inside the
+            // n n m spectrum); tasks are disjoint and the spectrum outlives the parallel loop.
             unsafe {
-                for x in 0..n {
-                    let row = p.0.add((x * n + y) * m);
-                    for kz in 0..m {
-                        *s.plane.get_unchecked_mut(kz * n + x) = *row.add(kz);
-                    }
-                }
+                transpose(p.0.add(y * m), n * m, n, m, s.plane.as_mut_ptr(), n);
                 plan.process_with_scratch(&mut s.plane, &mut s.fft_scratch);
-                for x in 0..n {
-                    let row = p.0.add((x * n + y) * m);
-                    for kz in 0..m {
-                        *row.add(kz) = *s.plane.get_unchecked(kz * n + x);
-                    }
-                }
+                transpose(s.plane.as_ptr(), n, m, n, p.0.add(y * m), n * m);
             }
         });
     }
 }
 
+/// `dst[c · dst_stride + r] = src[r · src_stride + c]` for `r < rows`, `c < cols`, in 4 × 4
+/// tiles: element-wise, each strided store would touch its own cache line.
+///
+/// # Safety
+/// `src` must be readable and `dst` writable at every index named above, and the two must
+/// not overlap.
+unsafe fn transpose(src: *const Complex, src_stride: usize, rows: usize, cols: usize, dst: *mut Complex, dst_stride: usize) {
+    const T: usize = 4;
+    let (rt, ct) = (rows - rows % T, cols - cols % T);
+    unsafe {
+        for r0 in (0..rt).step_by(T) {
+            for c0 in (0..ct).step_by(T) {
+                let tile: [[Complex; T]; T] = std::array::from_fn(|r| std::array::from_fn(|c| *src.add((r0 + r) * src_stride + c0 + c)));
+                for c in 0..T {
+                    for r in 0..T {
+                        *dst.add((c0 + c) * dst_stride + r0 + r) = tile[r][c];
+                    }
+                }
+            }
+            for c in ct..cols {
+                for r in r0..r0 + T {
+                    *dst.add(c * dst_stride + r) = *src.add(r * src_stride + c);
+                }
+            }
+        }
+        for r in rt..rows {
+            for c in 0..cols {
+                *dst.add(c * dst_stride + r) = *src.add(r * src_stride + c);
+            }
+        }
+    }
+}
+
 /// Transform the `n × m` row-major block `data` along its first (strided) axis.
 fn transform_strided(data: &mut [Complex], plane: &mut [Complex], scratch: &mut [Complex], n: usize, m: usize, plan: &dyn Fft<f64>) {
-    for y in 0..n {
-        for kz in 0..m {
-            plane[kz * n + y] = data[y * m + kz];
-        }
-    }
+    assert!(data.len() >= n * m && plane.len() >= n * m);
+    // SAFETY: both blocks hold n m values (checked above) and are distinct slices.
+    unsafe { transpose(data.as_ptr(), m, n, m, plane.as_mut_ptr(), n) };
     plan.process_with_scratch(plane, scratch);
-    for y in 0..n {
-        for kz in 0..m {
-            data[y * m + kz] = plane[kz * n + y];
-        }
-    }
+    unsafe { transpose(plane.as_ptr(), n, m, n, data.as_mut_ptr(), m) };
 }
 
 #[cfg(test)]

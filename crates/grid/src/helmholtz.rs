@@ -4,12 +4,17 @@
 use crate::{Complex, Fft3, Grid, GridError, Symbols};
 use rayon::prelude::*;
 
-/// Solver with plans, symbols and one spectrum built once; `solve` allocates nothing.
+/// Solver with plans, symbols and one spectrum built once; `solve` allocates nothing after
+/// the first call with a given κ.
 pub struct HelmholtzSolver {
     grid: Grid,
     fft: Fft3,
     sym: Symbols,
     spec: Vec<Complex>,
+    /// `1 / (n³ (1 + κ λ))` per mode for `multiplier_kappa` (a division per mode costs more
+    /// than reading it).
+    multiplier: Vec<f64>,
+    multiplier_kappa: f64,
 }
 
 impl HelmholtzSolver {
@@ -19,6 +24,8 @@ impl HelmholtzSolver {
             grid,
             sym: Symbols::new(&grid),
             spec: vec![Complex::default(); fft.spectrum_len()],
+            multiplier: Vec::new(),
+            multiplier_kappa: f64::NAN,
             fft,
         }
     }
@@ -81,15 +88,23 @@ impl HelmholtzSolver {
 
     /// `spec ← spec / (n³ (1 + κ λ))`: the solution's spectrum, scaled for the inverse transform.
     fn apply_symbol(&mut self, kappa: f64) {
-        let n = self.grid.n();
-        let m = self.fft.half();
-        let scale = 1.0 / self.grid.size() as f64;
-        let sym = &self.sym;
-        self.spec.par_chunks_mut(n * m).enumerate().for_each(|(i, plane)| {
-            for j in 0..n {
-                for k in 0..m {
-                    plane[j * m + k] *= scale / (1.0 + kappa * sym.neg_laplacian(i, j, k));
+        let (n, m) = (self.grid.n(), self.fft.half());
+        if self.multiplier_kappa != kappa {
+            let scale = 1.0 / self.grid.size() as f64;
+            let sym = &self.sym;
+            self.multiplier.resize(n * n * m, 0.0);
+            self.multiplier.par_chunks_mut(n * m).enumerate().for_each(|(i, plane)| {
+                for j in 0..n {
+                    for k in 0..m {
+                        plane[j * m + k] = scale / (1.0 + kappa * sym.neg_laplacian(i, j, k));
+                    }
                 }
+            });
+            self.multiplier_kappa = kappa;
+        }
+        self.spec.par_chunks_mut(n * m).zip(self.multiplier.par_chunks(n * m)).for_each(|(s, w)| {
+            for (v, w) in s.iter_mut().zip(w) {
+                *v *= *w;
             }
         });
     }

@@ -14,15 +14,27 @@ pub struct StokesSolver {
     sym: Symbols,
     spec: [Vec<Complex>; 3],
     pressure: Vec<Complex>,
+    /// `1 / λ` per mode of `-Δ_h`, zero for the mean mode (a division per mode costs more
+    /// than reading it).
+    inv_neg_laplacian: Vec<f64>,
 }
 
 impl StokesSolver {
     pub fn new(grid: Grid) -> Self {
         let fft = Fft3::new(grid.n());
         let len = fft.spectrum_len();
+        let sym = Symbols::new(&grid);
+        let (n, m) = (grid.n(), fft.half());
+        let inv_neg_laplacian = (0..len)
+            .map(|t| {
+                let lam = sym.neg_laplacian(t / (n * m), (t / m) % n, t % m);
+                if lam == 0.0 { 0.0 } else { 1.0 / lam }
+            })
+            .collect();
         StokesSolver {
+            inv_neg_laplacian,
             grid,
-            sym: Symbols::new(&grid),
+            sym,
             spec: std::array::from_fn(|_| vec![Complex::default(); len]),
             pressure: vec![Complex::default(); len],
             fft,
@@ -103,12 +115,16 @@ impl StokesSolver {
         // component (a, b) enters the force along a and, off the diagonal, along b
         let targets: &[(usize, usize)] = if a == b { &[(a, a)] } else { &[(a, b), (b, a)] };
         for &(d, e) in targets {
+            let [fx, fy, fz] = std::array::from_fn(|axis| divergence_factor(sym, axis, d, e));
+            let at = |f: Option<&[Complex]>, i: usize| f.map_or(Complex::new(1.0, 0.0), |f| f[i]);
             self.spec[d].par_chunks_mut(n * m).zip(spectrum.par_chunks(n * m)).enumerate().for_each(|(i, (dst, src))| {
+                let cx = at(fx, i) * factor;
                 for j in 0..n {
-                    for k in 0..m {
-                        let idx = [i, j, k];
-                        let symbol = if d == e { sym.grad[idx[d]] } else { sym.average[idx[d]] * sym.centred[idx[e]] };
-                        dst[j * m + k] += symbol * src[j * m + k] * factor;
+                    let cxy = cx * at(fy, j);
+                    let (dst, src) = (&mut dst[j * m..(j + 1) * m], &src[j * m..(j + 1) * m]);
+                    match fz {
+                        Some(fz) => dst.iter_mut().zip(src).zip(fz).for_each(|((o, v), z)| *o += cxy * z * v),
+                        None => dst.iter_mut().zip(src).for_each(|(o, v)| *o += cxy * v),
                     }
                 }
             });
@@ -141,33 +157,31 @@ impl StokesSolver {
         let n = self.grid.n();
         let m = self.fft.half();
         let scale = 1.0 / size as f64;
-        let sym = &self.sym;
+        let with_pressure = q.is_some();
+        let (sym, inv_lap) = (&self.sym, &self.inv_neg_laplacian);
         let [s0, s1, s2] = &mut self.spec;
         s0.par_chunks_mut(n * m)
             .zip(s1.par_chunks_mut(n * m))
             .zip(s2.par_chunks_mut(n * m))
             .zip(self.pressure.par_chunks_mut(n * m))
+            .zip(inv_lap.par_chunks(n * m))
             .enumerate()
-            .for_each(|(i, (((a, b), c), p))| {
+            .for_each(|(i, ((((a, b), c), p), inv))| {
                 for j in 0..n {
                     for k in 0..m {
                         let t = j * m + k;
-                        let lam = sym.neg_laplacian(i, j, k);
-                        if lam == 0.0 {
-                            a[t] = Complex::default();
-                            b[t] = Complex::default();
-                            c[t] = Complex::default();
-                            p[t] = Complex::default();
-                            continue;
-                        }
+                        // zero for the mean mode: the mean force is dropped
+                        let il = inv[t];
                         let (gx, gy, gz) = (sym.grad[i], sym.grad[j], sym.grad[k]);
                         let div = gx.conj() * a[t] + gy.conj() * b[t] + gz.conj() * c[t];
-                        let qh = div / lam;
-                        let w = scale / lam;
+                        let qh = div * il;
+                        let w = scale * il;
                         a[t] = (a[t] - gx * qh) * w;
                         b[t] = (b[t] - gy * qh) * w;
                         c[t] = (c[t] - gz * qh) * w;
-                        p[t] = qh * scale;
+                        if with_pressure {
+                            p[t] = qh * scale;
+                        }
                     }
                 }
             });
@@ -177,5 +191,17 @@ impl StokesSolver {
         if let Some(q) = q {
             self.fft.inverse(&mut self.pressure, q);
         }
+    }
+}
+
+/// The factor along `axis` of the symbol of the tensor divergence's term from component (d, e)
+/// into force component d: the backward difference on the diagonal, else the average along d
+/// and the centred difference along e; `None` for the axes the term does not involve (factor 1).
+fn divergence_factor(sym: &Symbols, axis: usize, d: usize, e: usize) -> Option<&[Complex]> {
+    match (axis == d, axis == e) {
+        (true, true) => Some(&sym.grad),
+        (true, false) => Some(&sym.average),
+        (false, true) => Some(&sym.centred),
+        (false, false) => None,
     }
 }
