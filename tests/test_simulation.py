@@ -307,3 +307,27 @@ def test_example_scenes_validate_and_run_shrunk(path, tmp_path):
     with open_run(run_path) as run:
         assert run.frames == 3 and np.all(np.isfinite(run.fiber))
         assert np.all(np.isfinite(run.diagnostic("order_mean")))
+
+
+def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path):
+    # the example periodic fiber scene: active force from the Q spectra plus the spread fiber
+    # force (StokesSolver::solve_adding), closure, spreading and the fiber, all in parallel
+    data = Scene.from_toml(EXAMPLES[[p.stem for p in EXAMPLES].index("periodic-fiber")]).to_dict()
+    data["domain"]["n"] = 16
+    data["time"].update(steps=6, t_end=0.0)
+    data["fiber"]["relax_steps"] = 30
+    before = activefiber.get_num_threads()
+    states = []
+    try:
+        for threads in (1, 2):
+            activefiber.set_num_threads(threads)
+            data["output"].update(path=str(tmp_path / f"t{threads}.h5"), every=6, fields="full")
+            path = Simulation(Scene.from_dict(data), cache_dir=False).run()
+            with open_run(path) as run:
+                moved = np.abs(run.fiber[-1] - run.fiber[0]).max()
+                states.append((run.fiber[-1], run.field("Q")[-1], moved))
+    finally:
+        activefiber.set_num_threads(before)
+    (x1, q1, moved), (x2, q2, _) = states
+    assert moved > 1e-6 and np.abs(q1 - q1.mean(axis=(1, 2, 3), keepdims=True)).max() > 1e-4
+    assert np.array_equal(x1, x2) and np.array_equal(q1, q2)
