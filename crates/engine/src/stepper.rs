@@ -5,6 +5,10 @@
 //! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip);
 //! 3. fiber and tracers: `X^{n+1} = X^n + Δt S*[u^n](X^n)`;
 //! 4. Q: `(I - κΔ) Q^{n+1} (+ B Λ) = H^n` with the closure contracted once per point.
+//!
+//! In a periodic box the Q solve of step 4 also forms the spectra of the next step's active
+//! force `σ_a ∇·Q^{n+1}` from the Q spectra it computes (`docs/performance.md`), so step 2
+//! transforms only the fiber force, if any.
 
 use crate::domain::{Flow, QSolver};
 use crate::lagrangian::{Fiber, Mover};
