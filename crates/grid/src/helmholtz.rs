@@ -5,7 +5,7 @@ use crate::{Complex, Fft3, Grid, GridError, Symbols};
 use rayon::prelude::*;
 
 /// Solver with plans, symbols and one spectrum built once; `solve` allocates nothing after
-/// the first call with a given κ.
+/// its first call (which sizes the cached multiplier).
 pub struct HelmholtzSolver {
     grid: Grid,
     fft: Fft3,
