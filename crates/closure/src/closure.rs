@@ -6,17 +6,23 @@
 //! rotated back with `R (S:A') Rᵀ`. No 81-component tensor is formed.
 //!
 //! The field kernel is written once over [`Real`] and runs on consecutive points a vector at a
-//! time: four with AVX2, one otherwise, chosen at run time. The single-point functions are the
+//! time: four with AVX2 and FMA, one otherwise, chosen at run time. It works on blocks of
+//! [`BLOCK`] vectors, one stage (eigen-decomposition, projection, moments, contraction) over the
+//! whole block before the next, because each stage is a long chain of dependent operations that
+//! the processor only overlaps across independent points. The single-point functions are the
 //! same code on `f64`, so every path agrees bitwise.
 
-use crate::eigen::{sym_eigen, Eigen};
+use crate::eigen::{sym_eigen, sym_eigen_block, Eigen};
 use crate::error::ClosureError;
-use crate::simd::{dot, sym_mul, Real};
+use crate::simd::{array, dot, sym_mul, Real};
 use crate::table::MomentTable;
 use rayon::prelude::*;
 
 /// Points per parallel task (fixed, so results do not depend on the thread count).
 const CHUNK: usize = 2048;
+/// Vectors per block of the staged kernel: enough for the processor to overlap the stages'
+/// dependency chains, few enough that the block's intermediates stay in L1.
+const BLOCK: usize = 8;
 /// Index pairs of the 6-component symmetric order xx, xy, xz, yy, yz, zz.
 const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
 /// Stand-in for the lanes past the end of a field: the isotropic state (feasible).
@@ -32,7 +38,7 @@ pub struct BinghamClosure {
 /// `Σ_k μ_k v_k v_kᵀ` in the 6-component order.
 #[inline(always)]
 fn reassemble<T: Real>(e: &Eigen<T>) -> [T; 6] {
-    std::array::from_fn(|c| {
+    array(|c| {
         let (i, j) = PAIRS[c];
         let (m, v) = (&e.values, &e.vectors);
         m[0] * v[0][i] * v[0][j] + m[1] * v[1][i] * v[1][j] + m[2] * v[2][i] * v[2][j]
@@ -117,26 +123,56 @@ impl BinghamClosure {
     #[inline(always)]
     fn frame<T: Real>(&self, q: &[T; 6]) -> (Eigen<T>, T::Mask) {
         let mut e = sym_eigen(q);
+        let bad = self.project(&mut e);
+        (e, bad)
+    }
+
+    /// Project the eigenvalues of `e` onto the feasible set; where they were infeasible beyond
+    /// the tolerance.
+    #[inline(always)]
+    fn project<T: Real>(&self, e: &mut Eigen<T>) -> T::Mask {
         let v = e.values;
         // Written so that a non-finite Q also counts (its result is non-finite).
         let tol = T::splat(self.tolerance);
         let feasible = T::and(v[2].ge(-tol), (v[0] + v[1] + v[2] - 1.0).abs().le(tol));
         e.values = project_simplex(v);
-        (e, T::not(feasible))
+        T::not(feasible)
     }
 
     /// `S_B(Q):A` for one point (Q, A and the result in the 6-component order); also whether Q
     /// was infeasible beyond the tolerance.
     pub fn contract_point(&self, q: &[f64; 6], a: &[f64; 6]) -> ([f64; 6], bool) {
-        let (e, bad) = self.frame(q);
-        let s = self.table.moments(e.values);
+        let (e, bad, s) = self.point_frame(q);
         (contract_frame(&e, &s, a), bad)
+    }
+
+    /// Eigenframe, infeasible flag and moments of one point: the part with fused multiply-adds,
+    /// run as FMA instructions where the processor has them (elsewhere `f64::mul_add` is a
+    /// correctly rounded library call, so the bits are the same, only slower).
+    fn point_frame(&self, q: &[f64; 6]) -> (Eigen, bool, [[f64; 3]; 3]) {
+        #[inline(always)]
+        fn generic(c: &BinghamClosure, q: &[f64; 6]) -> (Eigen, bool, [[f64; 3]; 3]) {
+            let (e, bad) = c.frame(q);
+            let s = c.table.moments(e.values);
+            (e, bad, s)
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "fma")]
+            fn fma(c: &BinghamClosure, q: &[f64; 6]) -> (Eigen, bool, [[f64; 3]; 3]) {
+                generic(c, q)
+            }
+            if std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the processor has FMA.
+                return unsafe { fma(self, q) };
+            }
+        }
+        generic(self, q)
     }
 
     /// The full fourth moment `S_ijkl` (81 values, C order) for one point, and the infeasible flag.
     pub fn fourth_moment_point(&self, q: &[f64; 6]) -> ([f64; 81], bool) {
-        let (e, bad) = self.frame(q);
-        let s = self.table.moments(e.values);
+        let (e, bad, s) = self.point_frame(q);
         let mut out = [0.0; 81];
         // S_ijkl = (S : E_kl)_ij with E_kl the symmetric unit tensor of the pair (k, l).
         for (c, &(k, l)) in PAIRS.iter().enumerate() {
@@ -190,7 +226,7 @@ impl BinghamClosure {
             .sum()
     }
 
-    /// The kernel on the vectors this processor has: four lanes with AVX2, else one. (AVX-512,
+    /// The kernel on the vectors this processor has: four lanes with AVX2 and FMA, else one. (AVX-512,
     /// eight lanes or two vectors of them in flight, measured 10-30% slower on the machines we
     /// run on, see `docs/closure.md`.)
     ///
@@ -199,52 +235,73 @@ impl BinghamClosure {
     unsafe fn chunk_dispatch(&self, f: &Fields, start: usize, end: usize) -> usize {
         #[cfg(target_arch = "x86_64")]
         {
-            #[target_feature(enable = "avx2")]
+            #[target_feature(enable = "avx2,fma")]
             unsafe fn avx2(c: &BinghamClosure, f: &Fields, start: usize, end: usize) -> usize {
                 unsafe { c.chunk::<crate::simd::F64x4>(f, start, end) }
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 return unsafe { avx2(self, f, start, end) };
             }
         }
         unsafe { self.chunk::<f64>(f, start, end) }
     }
 
-    /// Points `start..end` a vector at a time; the last vector is padded with isotropic Q (whose
-    /// lanes are neither stored nor counted).
+    /// Points `start..end` a block of [`BLOCK`] vectors at a time, each stage over the whole
+    /// block (see [`sym_eigen_block`]); the last vector is padded with isotropic Q (whose lanes
+    /// are neither stored nor counted).
     ///
     /// # Safety
     /// As [`BinghamClosure::chunk_dispatch`].
     #[inline(always)]
     unsafe fn chunk<T: Real>(&self, f: &Fields, start: usize, end: usize) -> usize {
         let m = f.m;
+        let zero = T::splat(0.0);
+        let mut q = [[zero; 6]; BLOCK];
+        let mut e = [Eigen { values: [zero; 3], vectors: [[zero; 3]; 3] }; BLOCK];
+        let mut s = [[[zero; 3]; 3]; BLOCK];
         let mut projected = 0;
-        let mut p = start;
-        while p < end {
-            let len = T::LANES.min(end - p);
-            let valid = (1u32 << len) - 1;
-            unsafe {
-                let q: [T; 6] = std::array::from_fn(|c| load(f.q, m, c, p, len, FILL_Q[c]));
-                let (e, bad) = self.frame(&q);
-                let s = self.table.moments(e.values);
-                let bad_bits = T::bits(bad) & valid;
-                projected += bad_bits.count_ones() as usize;
-                for field in 0..f.k {
-                    let a_base = f.a.add(6 * m * field);
-                    let a: [T; 6] = std::array::from_fn(|c| load(a_base, m, c, p, len, 0.0));
-                    let b = contract_frame(&e, &s, &a);
-                    for (c, &bc) in b.iter().enumerate() {
-                        store(f.out.add(6 * m * field), m, c, p, len, bc);
-                    }
+        let mut p0 = start;
+        while p0 < end {
+            let count = (end - p0).min(BLOCK * T::LANES);
+            let nv = count.div_ceil(T::LANES);
+            let len = |v: usize| T::LANES.min(count - v * T::LANES);
+            for v in 0..nv {
+                // SAFETY: the points p0 + v * LANES .. + len(v) are in `start..end`.
+                for c in 0..6 {
+                    q[v][c] = unsafe { load(f.q, m, c, p0 + v * T::LANES, len(v), FILL_Q[c]) };
                 }
-                if f.write_back && bad_bits != 0 {
-                    let fixed = reassemble(&e);
-                    for c in 0..6 {
-                        store(f.q, m, c, p, len, T::select(bad, fixed[c], q[c]));
+            }
+            sym_eigen_block(&q, nv, &mut e);
+            let mut bad = [T::lt(zero, zero); BLOCK];
+            let mut mu = [[zero; 3]; BLOCK];
+            for v in 0..nv {
+                bad[v] = self.project(&mut e[v]);
+                mu[v] = e[v].values;
+            }
+            self.table.moments_block(&mu, nv, &mut s);
+            for v in 0..nv {
+                let (p, len) = (p0 + v * T::LANES, len(v));
+                let bad_bits = T::bits(bad[v]) & ((1u32 << len) - 1);
+                projected += bad_bits.count_ones() as usize;
+                // SAFETY: as above, and `out` holds `k` fields like `a`.
+                unsafe {
+                    for field in 0..f.k {
+                        let a_base = f.a.add(6 * m * field);
+                        let a: [T; 6] = array(|c| load(a_base, m, c, p, len, 0.0));
+                        let b = contract_frame(&e[v], &s[v], &a);
+                        for (c, &bc) in b.iter().enumerate() {
+                            store(f.out.add(6 * m * field), m, c, p, len, bc);
+                        }
+                    }
+                    if f.write_back && bad_bits != 0 {
+                        let fixed = reassemble(&e[v]);
+                        for c in 0..6 {
+                            store(f.q, m, c, p, len, T::select(bad[v], fixed[c], q[v][c]));
+                        }
                     }
                 }
             }
-            p += len;
+            p0 += count;
         }
         projected
     }
@@ -319,7 +376,7 @@ fn contract_frame<T: Real>(e: &Eigen<T>, s: &[[T; 3]; 3], a: &[T; 6]) -> [T; 6] 
     let c0 = row(b00, b01, b02, v[1], v[2], v[0]);
     let c1 = row(b11, b01, b12, v[0], v[2], v[1]);
     let c2 = row(b22, b02, b12, v[0], v[1], v[2]);
-    std::array::from_fn(|c| {
+    array(|c| {
         let (i, j) = PAIRS[c];
         v[0][i] * c0[j] + v[1][i] * c1[j] + v[2][i] * c2[j]
     })

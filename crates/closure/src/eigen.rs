@@ -7,7 +7,7 @@
 //! round-off for any spectrum, including `λ1 = λ2`, `λ2 = λ3` and `Q ∝ I`. Written over
 //! [`Real`] with branches as selects, so the closure kernel decomposes several points at once.
 
-use crate::simd::{cross, dot, scale, select3, sym_mul as sym_mul_t, Real, Vec3};
+use crate::simd::{cross, dot, scale, select3, sym_mul as sym_mul_t, Pair, Real, Vec3};
 
 /// Eigenvalues in descending order and the matching orthonormal eigenvectors (`vectors[k]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,10 +61,60 @@ fn orthogonal<T: Real>(w: Vec3<T>) -> Vec3<T> {
     scale(u, T::splat(1.0) / dot(u, u).sqrt())
 }
 
+/// First stage of [`sym_eigen`]: the extreme eigenvalue furthest from the middle one, whether it
+/// is the top one, and whether Q is a multiple of I.
+#[derive(Clone, Copy)]
+pub struct Extreme<T: Real> {
+    mean: T,
+    value: T,
+    top: T::Mask,
+    scalar: T::Mask,
+}
+
+/// Second stage of [`sym_eigen`]: the isolated unit eigenvector `w` and an orthonormal basis
+/// `u, v` of its complement.
+#[derive(Clone, Copy)]
+pub struct Basis<T> {
+    w: Vec3<T>,
+    u: Vec3<T>,
+    v: Vec3<T>,
+}
+
 /// Eigen-decomposition of the symmetric matrix `q` (order xx, xy, xz, yy, yz, zz), for one
 /// matrix (`T = f64`) or one per lane of a vector type.
 #[inline(always)]
 pub fn sym_eigen<T: Real>(q: &[T; 6]) -> Eigen<T> {
+    let x = extreme(q);
+    let b = basis(q, &x);
+    finish(q, &x, &b)
+}
+
+/// [`sym_eigen`] of the first `n` matrices of a block, stage by stage over the block and two
+/// vectors at a time ([`Pair`]): each stage's dependency chain (square roots and divisions) is
+/// long, so the processor needs several independent ones in flight, which one matrix at a time
+/// it does not get. The same operations per lane as [`sym_eigen`], so the same bits.
+#[inline(always)]
+pub fn sym_eigen_block<T: Real, const B: usize>(q: &[[T; 6]; B], n: usize, out: &mut [Eigen<T>; B]) {
+    let mut v = 0;
+    while v + 1 < n {
+        let (a, b) = (&q[v], &q[v + 1]);
+        let qp = [Pair(a[0], b[0]), Pair(a[1], b[1]), Pair(a[2], b[2]), Pair(a[3], b[3]), Pair(a[4], b[4]), Pair(a[5], b[5])];
+        let e = sym_eigen(&qp);
+        for k in 0..3 {
+            (out[v].values[k], out[v + 1].values[k]) = (e.values[k].0, e.values[k].1);
+            for i in 0..3 {
+                (out[v].vectors[k][i], out[v + 1].vectors[k][i]) = (e.vectors[k][i].0, e.vectors[k][i].1);
+            }
+        }
+        v += 2;
+    }
+    if v < n {
+        out[v] = sym_eigen(&q[v]);
+    }
+}
+
+#[inline(always)]
+fn extreme<T: Real>(q: &[T; 6]) -> Extreme<T> {
     let (zero, one) = (T::splat(0.0), T::splat(1.0));
     let mean = (q[0] + q[3] + q[5]) * (1.0 / 3.0);
     let (a, b, c) = (q[0] - mean, q[3] - mean, q[5] - mean);
@@ -83,13 +133,24 @@ pub fn sym_eigen<T: Real>(q: &[T; 6]) -> Eigen<T> {
     let rho = r.abs();
     let mut x = T::splat(ROOT_FIT[8]);
     for &c in ROOT_FIT[..8].iter().rev() {
-        x = x * rho + c;
+        x = x.mul_add(rho, T::splat(c));
     }
     x = x - (x * (x * x - 3.0) - rho * 2.0) / ((x * x - 1.0) * 3.0);
-    let top_isolated = r.ge(zero);
-    let w = isolated_vector(q, T::select(top_isolated, mean + p * x, mean - p * x));
+    let top = r.ge(zero);
+    Extreme { mean, value: T::select(top, mean + p * x, mean - p * x), top, scalar }
+}
+
+#[inline(always)]
+fn basis<T: Real>(q: &[T; 6], x: &Extreme<T>) -> Basis<T> {
+    let w = isolated_vector(q, x.value);
     let u = orthogonal(w);
-    let v = cross(w, u);
+    Basis { w, u, v: cross(w, u) }
+}
+
+#[inline(always)]
+fn finish<T: Real>(q: &[T; 6], x: &Extreme<T>, b: &Basis<T>) -> Eigen<T> {
+    let (zero, one) = (T::splat(0.0), T::splat(1.0));
+    let (w, u, v) = (b.w, b.u, b.v);
     let (qu, qv) = (sym_mul_t(q, u), sym_mul_t(q, v));
     let (auu, auv, avv) = (dot(u, qu), dot(u, qv), dot(v, qv));
     // The 2x2 block [[auu, auv], [auv, avv]]: eigenvalues mid ± rad, and the eigenvector of the
@@ -98,22 +159,23 @@ pub fn sym_eigen<T: Real>(q: &[T; 6]) -> Eigen<T> {
     let mid = (auu + avv) * 0.5;
     let rad = (half * half + auv * auv).sqrt();
     let half_ge = half.ge(zero);
-    let x = T::select(half_ge, half + rad, auv);
-    let y = T::select(half_ge, auv, rad - half);
-    let norm = (x * x + y * y).sqrt();
+    let hx = T::select(half_ge, half + rad, auv);
+    let hy = T::select(half_ge, auv, rad - half);
+    let norm = (hx * hx + hy * hy).sqrt();
     let spread = norm.gt(zero);
     let inv = one / T::select(spread, norm, one);
-    let x = T::select(spread, x * inv, one);
-    let y = T::select(spread, y * inv, zero);
-    let xh = [x * u[0] + y * v[0], x * u[1] + y * v[1], x * u[2] + y * v[2]];
-    let xl = [x * v[0] - y * u[0], x * v[1] - y * u[1], x * v[2] - y * u[2]];
+    let hx = T::select(spread, hx * inv, one);
+    let hy = T::select(spread, hy * inv, zero);
+    let xh = [hx * u[0] + hy * v[0], hx * u[1] + hy * v[1], hx * u[2] + hy * v[2]];
+    let xl = [hx * v[0] - hy * u[0], hx * v[1] - hy * u[1], hx * v[2] - hy * u[2]];
     let (eh, el) = (mid + rad, mid - rad);
     let lw = dot(w, sym_mul_t(q, w));
-    let t = top_isolated;
+    let t = x.top;
     let values = [T::select(t, lw, eh), T::select(t, eh, el), T::select(t, el, lw)];
     let vectors = [select3(t, w, xh), select3(t, xh, xl), select3(t, xl, w)];
+    let scalar = x.scalar;
     Eigen {
-        values: values.map(|v| T::select(scalar, mean, v)),
+        values: values.map(|v| T::select(scalar, x.mean, v)),
         vectors: [
             select3(scalar, [one, zero, zero], vectors[0]),
             select3(scalar, [zero, one, zero], vectors[1]),

@@ -3,9 +3,9 @@
 //!
 //! The kernel (eigen-decomposition, simplex projection, moments, contraction) is written once,
 //! generic over `Real`, with branches as per-lane selects; [`crate::closure`] picks the vector
-//! type when the processor has AVX2, at run time. Only IEEE-exact operations are used (`+ - * /`, `sqrt`,
-//! comparisons, and `max`/`min`/selects defined identically for every type; no fused
-//! multiply-add), so every type gives bitwise the same result as the scalar path.
+//! type when the processor has AVX2 and FMA, at run time. Only correctly rounded operations are
+//! used (`+ - * /`, `sqrt`, fused multiply-add, comparisons, and `max`/`min`/selects defined
+//! identically for every type), so every type gives bitwise the same result as the scalar path.
 //!
 //! The vector types are crate-private and built only inside functions compiled with their
 //! instruction set (`#[target_feature]`) after run-time detection: that is what makes the
@@ -33,6 +33,9 @@ pub trait Real:
     const LANES: usize;
     fn splat(x: f64) -> Self;
     fn sqrt(self) -> Self;
+    /// `self * a + b` with one rounding (fused multiply-add). Correctly rounded on every type,
+    /// so the types still agree bitwise; the vector kernels are compiled with FMA.
+    fn mul_add(self, a: Self, b: Self) -> Self;
     fn abs(self) -> Self;
     /// `if self > o { self } else { o }` per lane (NaN in either gives `o`).
     fn max(self, o: Self) -> Self;
@@ -74,7 +77,7 @@ pub trait Quad: Copy {
     /// # Safety
     /// `p..p + 4` must be readable.
     unsafe fn load(p: *const f64) -> Self;
-    /// `self + c * t`, per value (not fused).
+    /// `c * t + self`, per value, fused (one rounding).
     fn add_mul(self, c: Self, t: f64) -> Self;
     fn first3(self) -> [f64; 3];
 }
@@ -90,12 +93,25 @@ impl Quad for [f64; 4] {
     }
     #[inline(always)]
     fn add_mul(self, c: Self, t: f64) -> Self {
-        std::array::from_fn(|k| self[k] + c[k] * t)
+        array(|k| c[k].mul_add(t, self[k]))
     }
     #[inline(always)]
     fn first3(self) -> [f64; 3] {
         [self[0], self[1], self[2]]
     }
+}
+
+/// `[f(0), .., f(N - 1)]`, always inlined: `std::array::from_fn` calls its closure through a
+/// function that is not, which inside the `#[target_feature]` kernels leaves every vector
+/// intrinsic in the closure an out-of-line call.
+#[inline(always)]
+pub fn array<T: Copy, const N: usize>(mut f: impl FnMut(usize) -> T) -> [T; N] {
+    let mut out = [std::mem::MaybeUninit::<T>::uninit(); N];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = std::mem::MaybeUninit::new(f(i));
+    }
+    // SAFETY: every element was written above; `[MaybeUninit<T>; N]` has the layout of `[T; N]`.
+    unsafe { std::ptr::read(out.as_ptr() as *const [T; N]) }
 }
 
 /// A 3-vector.
@@ -142,6 +158,10 @@ impl Real for f64 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
     }
     #[inline(always)]
     fn abs(self) -> Self {
@@ -206,6 +226,130 @@ impl Real for f64 {
     #[inline(always)]
     unsafe fn store(self, p: *mut f64) {
         unsafe { *p = self }
+    }
+}
+
+/// Two values of a [`Real`] type operated on together: twice the lanes, and two independent
+/// dependency chains interleaved instruction by instruction, so that the long-latency divisions
+/// and square roots of one half overlap the other half's (the kernel is latency-bound otherwise).
+#[derive(Clone, Copy)]
+pub struct Pair<T>(pub T, pub T);
+
+macro_rules! pair_binop {
+    ($tr:ident, $f:ident) => {
+        impl<T: Real> $tr for Pair<T> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                Pair(self.0.$f(o.0), self.1.$f(o.1))
+            }
+        }
+        impl<T: Real> $tr<f64> for Pair<T> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: f64) -> Self {
+                let o = T::splat(o);
+                Pair(self.0.$f(o), self.1.$f(o))
+            }
+        }
+    };
+}
+pair_binop!(Add, add);
+pair_binop!(Sub, sub);
+pair_binop!(Mul, mul);
+pair_binop!(Div, div);
+
+impl<T: Real> Neg for Pair<T> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Pair(-self.0, -self.1)
+    }
+}
+
+impl<T: Real> Real for Pair<T> {
+    type Mask = (T::Mask, T::Mask);
+    type Quad = T::Quad;
+    const LANES: usize = 2 * T::LANES;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Pair(T::splat(x), T::splat(x))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Pair(self.0.sqrt(), self.1.sqrt())
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Pair(self.0.mul_add(a.0, b.0), self.1.mul_add(a.1, b.1))
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Pair(self.0.abs(), self.1.abs())
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        Pair(self.0.max(o.0), self.1.max(o.1))
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        Pair(self.0.min(o.0), self.1.min(o.1))
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> Self::Mask {
+        (self.0.ge(o.0), self.1.ge(o.1))
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> Self::Mask {
+        (self.0.gt(o.0), self.1.gt(o.1))
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> Self::Mask {
+        (self.0.le(o.0), self.1.le(o.1))
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> Self::Mask {
+        (self.0.lt(o.0), self.1.lt(o.1))
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> Self::Mask {
+        (self.0.eq(o.0), self.1.eq(o.1))
+    }
+    #[inline(always)]
+    fn select(m: Self::Mask, yes: Self, no: Self) -> Self {
+        Pair(T::select(m.0, yes.0, no.0), T::select(m.1, yes.1, no.1))
+    }
+    #[inline(always)]
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        (T::and(a.0, b.0), T::and(a.1, b.1))
+    }
+    #[inline(always)]
+    fn not(m: Self::Mask) -> Self::Mask {
+        (T::not(m.0), T::not(m.1))
+    }
+    #[inline(always)]
+    fn bits(m: Self::Mask) -> u32 {
+        T::bits(m.0) | (T::bits(m.1) << T::LANES)
+    }
+    #[inline(always)]
+    fn lane(self, l: usize) -> f64 {
+        if l < T::LANES { self.0.lane(l) } else { self.1.lane(l - T::LANES) }
+    }
+    #[inline(always)]
+    fn from_lanes(mut f: impl FnMut(usize) -> f64) -> Self {
+        let lo = T::from_lanes(&mut f);
+        Pair(lo, T::from_lanes(|l| f(l + T::LANES)))
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f64) -> Self {
+        unsafe { Pair(T::load(p), T::load(p.add(T::LANES))) }
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f64) {
+        unsafe {
+            self.0.store(p);
+            self.1.store(p.add(T::LANES));
+        }
     }
 }
 
@@ -295,7 +439,7 @@ mod x86 {
     use super::*;
     use std::arch::x86_64 as arch;
 
-    /// Four lanes in an AVX register; only built under `#[target_feature(enable = "avx2")]`.
+    /// Four lanes in an AVX register; only built under `#[target_feature(enable = "avx2,fma")]`.
     #[derive(Clone, Copy)]
     pub struct F64x4(arch::__m256d);
 
@@ -313,6 +457,10 @@ mod x86 {
         #[inline(always)]
         fn sqrt(self) -> Self {
             unsafe { F64x4(arch::_mm256_sqrt_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn mul_add(self, a: Self, b: Self) -> Self {
+            unsafe { F64x4(arch::_mm256_fmadd_pd(self.0, a.0, b.0)) }
         }
         #[inline(always)]
         fn abs(self) -> Self {
@@ -369,7 +517,7 @@ mod x86 {
         }
         #[inline(always)]
         fn from_lanes(f: impl FnMut(usize) -> f64) -> Self {
-            let a: [f64; 4] = std::array::from_fn(f);
+            let a: [f64; 4] = super::array(f);
             unsafe { <Self as Real>::load(a.as_ptr()) }
         }
         #[inline(always)]
@@ -393,7 +541,7 @@ mod x86 {
         }
         #[inline(always)]
         fn add_mul(self, c: Self, t: f64) -> Self {
-            self + c * t
+            c.mul_add(Self::splat(t), self)
         }
         #[inline(always)]
         fn first3(self) -> [f64; 3] {
@@ -414,6 +562,7 @@ mod tests {
         let x = T::from_lanes(|l| xs[l]);
         let y = T::splat(0.5);
         let r = T::select(x.gt(y), x.sqrt(), (-x).abs().max(y).min(T::splat(2.0)) * 3.0 - 1.0);
+        let fused = x.mul_add(T::splat(0.1), T::splat(-0.3));
         let m = T::bits(T::and(x.ge(y), T::not(x.eq(T::splat(3.0)))));
         let lt = T::bits(x.lt(y));
         for l in 0..T::LANES {
@@ -421,6 +570,7 @@ mod tests {
             let clamped = <f64 as Real>::min(<f64 as Real>::max((-s).abs(), 0.5), 2.0);
             let e = f64::select(s.gt(0.5), s.sqrt(), clamped * 3.0 - 1.0);
             assert_eq!(r.lane(l).to_bits(), e.to_bits(), "lane {l}");
+            assert_eq!(fused.lane(l).to_bits(), s.mul_add(0.1, -0.3).to_bits(), "mul_add lane {l}");
             assert_eq!((m >> l) & 1 == 1, s >= 0.5 && s != 3.0, "lane {l}");
             assert_eq!((lt >> l) & 1 == 1, s < 0.5, "lane {l}");
             let c = x.clamp(-1.0, 1.0).lane(l);
@@ -431,12 +581,14 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn vector_types_agree_bitwise_with_scalar() {
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         fn avx2() {
             agrees::<F64x4>();
+            agrees::<Pair<F64x4>>();
         }
         agrees::<f64>();
-        if std::arch::is_x86_feature_detected!("avx2") {
+        agrees::<Pair<f64>>();
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             unsafe { avx2() }
         }
     }

@@ -31,7 +31,37 @@ pub struct MomentTable {
     block: usize,
     /// Per patch `(ir, is)`: the rows `i` of the triangle one after the other, each `[j][k]` with
     /// k = 0, 1, 2 and a zero pad, so the three moments of one term are one 4-wide operation.
-    coeffs: Vec<f64>,
+    coeffs: Aligned,
+}
+
+/// Values on 64-byte boundaries: each term's four values are then one aligned 32-byte load that
+/// never straddles a cache line (a plain `Vec<f64>` of this size is 16 bytes off).
+#[derive(Debug, Clone)]
+struct Aligned {
+    lines: Vec<Line>,
+    len: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([f64; 8]);
+
+impl Aligned {
+    fn new(values: &[f64]) -> Self {
+        let mut lines = vec![Line([0.0; 8]); values.len().div_ceil(8)];
+        for (i, &v) in values.iter().enumerate() {
+            lines[i / 8].0[i % 8] = v;
+        }
+        Aligned { lines, len: values.len() }
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn as_ptr(&self) -> *const f64 {
+        self.lines.as_ptr() as *const f64
+    }
 }
 
 fn check_breaks(name: &'static str, b: &[f64]) -> Result<(), ClosureError> {
@@ -56,7 +86,7 @@ fn chebyshev<T: Real, const N: usize>(x: T, n: usize) -> [T; N] {
     }
     let x2 = x * 2.0;
     for i in 2..n {
-        t[i] = x2 * t[i - 1] - t[i - 2];
+        t[i] = x2.mul_add(t[i - 1], -t[i - 2]);
     }
     t
 }
@@ -123,51 +153,73 @@ impl Shape for Runtime {
     }
 }
 
-/// Cells of the uniform lookup grid that maps a coordinate to its patch without a binary search
-/// (whose unpredictable branches cost more than the rest of the lookup).
-const LOOKUP: usize = 4096;
+/// Bounds of the uniform lookup grid that maps a coordinate to its patch without a search:
+/// the grid is refined (by powers of two, so that `x * cells` is exact) until no cell holds more
+/// than one breakpoint, which makes the lookup one branch-free step; past the largest size, a
+/// cell may hold several and the lookup walks them.
+const MIN_CELLS: usize = 1024;
+const MAX_CELLS: usize = 1 << 16;
 
 /// Breakpoints of one variable with a uniform lookup grid over [0, 1].
 #[derive(Debug, Clone)]
 struct Axis {
     breaks: Vec<f64>,
+    /// `breaks[i + 1]`, and infinity for the last patch, so the step past it is never taken.
+    next: Vec<f64>,
     /// `2 / (breaks[i + 1] - breaks[i])`, so the lookup needs no division.
     scale: Vec<f64>,
-    /// `first[c]`: the patch containing `c / LOOKUP`.
-    first: Vec<u32>,
+    /// `first[c]`: the patch containing `c / cells`.
+    first: Vec<u16>,
+    cells: usize,
+    /// Every cell meets at most two patches (one step from `first` suffices).
+    one_step: bool,
 }
 
 impl Axis {
     fn new(breaks: &[f64]) -> Self {
         let last = breaks.len() - 2;
-        let first = (0..LOOKUP)
-            .map(|c| {
-                let x = c as f64 / LOOKUP as f64;
-                (breaks.partition_point(|&v| v <= x).clamp(1, last + 1) - 1) as u32
-            })
-            .collect();
+        let patch_of = |x: f64| (breaks.partition_point(|&v| v <= x).clamp(1, last + 1) - 1) as u16;
+        let mut cells = MIN_CELLS;
+        let (first, one_step) = loop {
+            let first: Vec<u16> = (0..=cells).map(|c| patch_of(c as f64 / cells as f64)).collect();
+            let one_step = first.windows(2).all(|w| w[1] <= w[0] + 1);
+            if one_step || cells == MAX_CELLS {
+                break (first[..cells].to_vec(), one_step);
+            }
+            cells *= 2;
+        };
         let scale = breaks.windows(2).map(|w| 2.0 / (w[1] - w[0])).collect();
-        Axis { breaks: breaks.to_vec(), scale, first }
+        let next = (0..=last).map(|i| if i < last { breaks[i + 1] } else { f64::INFINITY }).collect();
+        Axis { breaks: breaks.to_vec(), next, scale, first, cells, one_step }
     }
 
     fn patches(&self) -> usize {
         self.breaks.len() - 1
     }
 
-    /// Patch index and local coordinate in [-1, 1] of `x` in [0, 1].
+    /// Patch index and local coordinate in [-1, 1] of every lane of `x` (in [0, 1]).
     #[inline(always)]
-    fn locate(&self, x: f64) -> (usize, f64) {
-        // The lookup cell of x clamped into [0, 1] (a NaN to 0), so the conversion needs none of
-        // the saturating `as` conversion's checks.
-        let xc = if x > 0.0 { x.min(1.0) } else { 0.0 };
-        // SAFETY: 0 <= xc * LOOKUP <= LOOKUP, finite.
-        let c = (unsafe { (xc * LOOKUP as f64).to_int_unchecked::<u32>() } as usize).min(LOOKUP - 1);
-        let mut i = self.first[c] as usize;
-        let last = self.breaks.len() - 2;
-        while i < last && x >= self.breaks[i + 1] {
-            i += 1;
+    fn locate<T: Real>(&self, x: T) -> ([usize; MAX_LANES], T) {
+        // The lookup cell of x clamped into [0, 1] (a NaN to 0); exact, `cells` being a power of 2.
+        let cell = x.max(T::splat(0.0)).min(T::splat(1.0)) * self.cells as f64;
+        let (mut patch, mut lo, mut scale) = ([0usize; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+        for l in 0..T::LANES {
+            let (xl, cl) = (x.lane(l), cell.lane(l));
+            // SAFETY: 0 <= cl <= cells, finite, so the conversion is exact and in range.
+            let c = (unsafe { cl.to_int_unchecked::<u32>() } as usize).min(self.cells - 1);
+            let mut i = self.first[c] as usize;
+            if self.one_step {
+                i += (xl >= self.next[i]) as usize;
+            } else {
+                while xl >= self.next[i] {
+                    i += 1;
+                }
+            }
+            (patch[l], lo[l], scale[l]) = (i, self.breaks[i], self.scale[i]);
         }
-        (i, ((x - self.breaks[i]) * self.scale[i] - 1.0).clamp(-1.0, 1.0))
+        // SAFETY: `T::LANES <= MAX_LANES` values.
+        let (lo, scale) = unsafe { (T::load(lo.as_ptr()), T::load(scale.as_ptr())) };
+        (patch, ((x - lo) * scale - 1.0).clamp(-1.0, 1.0))
     }
 }
 
@@ -212,27 +264,27 @@ impl MomentTable {
                 }
             }
         }
-        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, block, coeffs: packed })
+        Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, block, coeffs: Aligned::new(&packed) })
     }
 
-    /// `Σ_{i+j<=D} c_kij T_i(x) T_j(y)` for k = 0, 1, 2 at one point of the patch whose terms
-    /// start at `c`, the three moments of a term in one [`Quad`].
+    /// `Σ_{i+j<=D} c_kij T_i(x) T_j(y)` for k = 0, 1, 2 at lane `l` of the Chebyshev values
+    /// `tx[i] = T_i(x)`, `ty[j] = T_j(y)` (lanes as stored by [`lanes`]), on the patch whose
+    /// terms start at `c`, the three moments of a term in one [`Quad`].
     ///
     /// # Safety
     /// `c` must point at a patch of `PAD * terms(N, D)` values.
     #[inline(always)]
-    unsafe fn point_sum<Q: Quad, S: Shape, const N: usize>(shape: S, c: *const f64, x: f64, y: f64) -> [f64; 3] {
+    unsafe fn point_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, tx: &[T; N], ty: &[T; N], l: usize) -> [f64; 3] {
+        type Q<T> = <T as Real>::Quad;
         let (n, d) = (shape.n(), shape.d());
-        let tx: [f64; N] = chebyshev(x, n);
-        let ty: [f64; N] = chebyshev(y, n);
-        let mut g = Q::zero();
+        let mut g = Q::<T>::zero();
         let mut t = 0;
         for i in 0..n {
-            let mut acc = Q::zero();
+            let mut acc = Q::<T>::zero();
             for j in 0..row_len(n, d, i) {
-                acc = acc.add_mul(unsafe { Q::load(c.add(PAD * (t + j))) }, ty[j]);
+                acc = acc.add_mul(unsafe { Q::<T>::load(c.add(PAD * (t + j))) }, ty[j].lane(l));
             }
-            g = g.add_mul(acc, tx[i]);
+            g = g.add_mul(acc, tx[i].lane(l));
             t += row_len(n, d, i);
         }
         g.first3()
@@ -246,10 +298,8 @@ impl MomentTable {
     /// # Safety
     /// As `point_sum`.
     #[inline(always)]
-    unsafe fn shared_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, x: T, y: T) -> [T; 3] {
+    unsafe fn shared_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, tx: &[T; N], ty: &[T; N]) -> [T; 3] {
         let (n, d) = (shape.n(), shape.d());
-        let tx: [T; N] = chebyshev(x, n);
-        let ty: [T; N] = chebyshev(y, n);
         let zero = T::splat(0.0);
         let mut g = [zero; 3];
         let mut t = 0;
@@ -257,38 +307,104 @@ impl MomentTable {
             let mut acc = [zero; 3];
             for j in 0..row_len(n, d, i) {
                 for k in 0..3 {
-                    acc[k] = acc[k] + T::splat(unsafe { *c.add(PAD * (t + j) + k) }) * ty[j];
+                    acc[k] = T::splat(unsafe { *c.add(PAD * (t + j) + k) }).mul_add(ty[j], acc[k]);
                 }
             }
             for k in 0..3 {
-                g[k] = g[k] + acc[k] * tx[i];
+                g[k] = acc[k].mul_add(tx[i], g[k]);
             }
             t += row_len(n, d, i);
         }
         g
     }
 
-    /// The sums for all lanes, each at the patch starting at `bases[l]`; `N` bounds the degree.
+    /// The sums for all lanes of one located vector, each at the patch starting at `bases[l]`;
+    /// `N` bounds the degree.
     #[inline(always)]
-    fn sums<T: Real, S: Shape, const N: usize>(&self, shape: S, bases: &[usize; MAX_LANES], x: &[f64; MAX_LANES], y: &[f64; MAX_LANES]) -> [T; 3] {
+    fn sums<T: Real, S: Shape, const N: usize>(&self, shape: S, at: &Located<T>) -> [T; 3] {
         debug_assert!(shape.n() <= N && PAD * terms(shape.n(), shape.d()) == self.block);
+        let bases = &at.bases;
         debug_assert!(bases[..T::LANES].iter().all(|&b| b + self.block <= self.coeffs.len()));
+        let tx: [T; N] = chebyshev(at.x, shape.n());
+        let ty: [T; N] = chebyshev(at.y, shape.n());
         let c = self.coeffs.as_ptr();
         // SAFETY: every base is `patch * block` for a patch index from `Axis::locate` (below the
         // patch count), and `coeffs` holds `patches * block` values (`MomentTable::new`).
         unsafe {
             if T::LANES > 1 && bases[1..T::LANES].iter().all(|&b| b == bases[0]) {
-                Self::shared_sum::<T, S, N>(shape, c.add(bases[0]), T::from_lanes(|l| x[l]), T::from_lanes(|l| y[l]))
+                Self::shared_sum::<T, S, N>(shape, c.add(bases[0]), &tx, &ty)
             } else {
                 let mut g = [[0.0; MAX_LANES]; 3];
                 for l in 0..T::LANES {
-                    let gl = Self::point_sum::<T::Quad, S, N>(shape, c.add(bases[l]), x[l], y[l]);
+                    let gl = Self::point_sum::<T, S, N>(shape, c.add(bases[l]), &tx, &ty, l);
                     for k in 0..3 {
                         g[k][l] = gl[k];
                     }
                 }
-                g.map(|gk| T::from_lanes(|l| gk[l]))
+                // SAFETY: `T::LANES <= MAX_LANES` values.
+                [T::load(g[0].as_ptr()), T::load(g[1].as_ptr()), T::load(g[2].as_ptr())]
             }
+        }
+    }
+
+    /// The patch and local coordinates of every lane of `mu` (feasible, ordered eigenvalues).
+    #[inline(always)]
+    fn locate<T: Real>(&self, mu: &[T; 3]) -> Located<T> {
+        let [m1, m2, m3] = *mu;
+        let r = T::splat(1.0) - m3 * 3.0;
+        let den = m1 + m2 - m3 * 2.0;
+        let spread = den.gt(T::splat(0.0));
+        let s = T::select(spread, ((m1 - m2) / T::select(spread, den, T::splat(1.0))).clamp(0.0, 1.0), T::splat(0.5));
+        assert!(T::LANES <= MAX_LANES);
+        let (ir, x) = self.r_axis.locate(r);
+        let (is, y) = self.s_axis.locate(s);
+        let mut bases = [0usize; MAX_LANES];
+        for l in 0..T::LANES {
+            bases[l] = (ir[l] * self.s_axis.patches() + is[l]) * self.block;
+        }
+        Located { r, x, y, bases }
+    }
+
+    /// The moments from the fitted `g` (the trace identities close the rest).
+    #[inline(always)]
+    fn assemble<T: Real>(mu: &[T; 3], r: T, g: [T; 3]) -> [[T; 3]; 3] {
+        let [m1, m2, m3] = *mu;
+        let s11 = r * g[0] + S_ISO[0];
+        let s12 = r * g[1] + S_ISO[1];
+        let s22 = r * g[2] + S_ISO[2];
+        let s13 = m1 - s11 - s12;
+        let s23 = m2 - s12 - s22;
+        let s33 = m3 - s13 - s23;
+        [[s11, s12, s13], [s12, s22, s23], [s13, s23, s33]]
+    }
+
+    /// `moments` of the first `n` vectors of a block, stage by stage over the block (locate,
+    /// then the sums, then the assembly), so that the processor overlaps the dependency chains of
+    /// consecutive points. Same operations per lane as [`MomentTable::moments`], same bits.
+    #[inline(always)]
+    pub fn moments_block<T: Real, const B: usize>(&self, mu: &[[T; 3]; B], n: usize, out: &mut [[[T; 3]; 3]; B]) {
+        let mut at = [Located::placeholder(); B];
+        for v in 0..n {
+            at[v] = self.locate(&mu[v]);
+        }
+        let (nd, d) = (self.n, self.total_degree);
+        let mut g = [[T::splat(0.0); 3]; B];
+        macro_rules! run {
+            ($shape:expr, $n:expr) => {
+                for v in 0..n {
+                    g[v] = self.sums::<T, _, { $n }>($shape, &at[v]);
+                }
+            };
+        }
+        match (nd, d) {
+            (10, 8) => run!(Fixed::<10, 8>, 10),
+            (10, 7) => run!(Fixed::<10, 7>, 10),
+            (10, 18) => run!(Fixed::<10, 18>, 10),
+            _ if nd <= 16 => run!(Runtime { n: nd, d }, 16),
+            _ => run!(Runtime { n: nd, d }, MAX_DEGREE + 1),
+        }
+        for v in 0..n {
+            out[v] = Self::assemble(&mu[v], at[v].r, g[v]);
         }
     }
 
@@ -307,36 +423,27 @@ impl MomentTable {
     /// own patch), vectorized over the three moments; the rest over the lanes.
     #[inline(always)]
     pub fn moments<T: Real>(&self, mu: [T; 3]) -> [[T; 3]; 3] {
-        let [m1, m2, m3] = mu;
-        let r = T::splat(1.0) - m3 * 3.0;
-        let den = m1 + m2 - m3 * 2.0;
-        let spread = den.gt(T::splat(0.0));
-        let s = T::select(spread, ((m1 - m2) / T::select(spread, den, T::splat(1.0))).clamp(0.0, 1.0), T::splat(0.5));
-        assert!(T::LANES <= MAX_LANES);
-        let (n, d, block) = (self.n, self.total_degree, self.block);
-        let mut bases = [0usize; MAX_LANES];
-        let (mut xs, mut ys) = ([0.0; MAX_LANES], [0.0; MAX_LANES]);
-        for l in 0..T::LANES {
-            let (ir, x) = self.r_axis.locate(r.lane(l));
-            let (is, y) = self.s_axis.locate(s.lane(l));
-            (bases[l], xs[l], ys[l]) = ((ir * self.s_axis.patches() + is) * block, x, y);
-        }
-        // Unrolled for the shipped table and the variants of the work-precision benchmark; small
-        // buffers for the other usual sizes (zeroing 64-entry ones costs more than the sum).
-        let g: [T; 3] = match (n, d) {
-            (10, 8) => self.sums::<T, _, 10>(Fixed::<10, 8>, &bases, &xs, &ys),
-            (10, 7) => self.sums::<T, _, 10>(Fixed::<10, 7>, &bases, &xs, &ys),
-            (10, 18) => self.sums::<T, _, 10>(Fixed::<10, 18>, &bases, &xs, &ys),
-            _ if n <= 16 => self.sums::<T, _, 16>(Runtime { n, d }, &bases, &xs, &ys),
-            _ => self.sums::<T, _, { MAX_DEGREE + 1 }>(Runtime { n, d }, &bases, &xs, &ys),
-        };
-        let s11 = r * g[0] + S_ISO[0];
-        let s12 = r * g[1] + S_ISO[1];
-        let s22 = r * g[2] + S_ISO[2];
-        let s13 = m1 - s11 - s12;
-        let s23 = m2 - s12 - s22;
-        let s33 = m3 - s13 - s23;
-        [[s11, s12, s13], [s12, s22, s23], [s13, s23, s33]]
+        let mut out = [[[T::splat(0.0); 3]; 3]; 1];
+        self.moments_block(&[mu], 1, &mut out);
+        out[0]
+    }
+}
+
+/// Where the lanes of one vector fall in the table.
+#[derive(Clone, Copy)]
+struct Located<T> {
+    r: T,
+    /// Local coordinates in [-1, 1] on the patch.
+    x: T,
+    y: T,
+    /// Per lane, the index of the patch's first coefficient.
+    bases: [usize; MAX_LANES],
+}
+
+impl<T: Real> Located<T> {
+    fn placeholder() -> Self {
+        let z = T::splat(0.0);
+        Located { r: z, x: z, y: z, bases: [0; MAX_LANES] }
     }
 }
 
@@ -376,13 +483,22 @@ pub(crate) mod tests {
 
     #[test]
     fn lookup_finds_the_patch_of_every_coordinate() {
-        let breaks = [0.0, 0.3, 0.75, 0.9, 0.99, 0.9999, 0.99999, 1.0];
-        let axis = Axis::new(&breaks);
-        for k in 0..=20000 {
-            let x = 1.0 - (k as f64 / 20000.0).powi(4);
-            let (i, local) = axis.locate(x);
-            assert!(breaks[i] <= x && (x < breaks[i + 1] || i == breaks.len() - 2), "{x} -> {i}");
-            assert!((-1.0..=1.0).contains(&local));
+        // A mesh graded like the shipped one (one step from the grid suffices) and one with two
+        // breakpoints inside one cell of the finest grid (the lookup walks).
+        let graded: Vec<f64> = (0..=8).map(|i| i as f64 * 0.75 / 8.0).chain((1..18).map(|k| 1.0 - 0.25 * 0.5f64.powf(k as f64 / 2.0))).chain([1.0]).collect();
+        let steep = vec![0.0, 0.3, 0.5, 0.5 + 1e-6, 0.5 + 2e-6, 0.9999, 0.99999, 1.0];
+        for (breaks, one_step) in [(graded, true), (steep, false)] {
+            let axis = Axis::new(&breaks);
+            assert_eq!(axis.one_step, one_step);
+            let probes = (0..=20000).map(|k| 1.0 - (k as f64 / 20000.0).powi(4)).chain((0..=100).map(|k| 0.5 + k as f64 * 3e-8)).chain(breaks.iter().copied());
+            for x in probes {
+                let (i, local) = axis.locate(x);
+                let i = i[0];
+                assert!(breaks[i] <= x && (x < breaks[i + 1] || i == breaks.len() - 2), "{x} -> {i}");
+                assert!((-1.0..=1.0).contains(&local));
+            }
+            let (i, local) = axis.locate(f64::NAN);
+            assert!(i[0] == 0 && local.is_nan());
         }
     }
 
