@@ -52,18 +52,27 @@ fn main() {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     pool.install(|| {
         let mut acc = 0.0;
-        let t_eig = best(&mut || {
-            for p in 0..m {
-                let qp = [q[p], q[m + p], q[2 * m + p], q[3 * m + p], q[4 * m + p], q[5 * m + p]];
-                acc += sym_eigen(&qp).values[0];
-            }
-        });
-        let t_tab = best(&mut || {
-            for p in 0..m {
-                let mu0 = 0.34 + 0.6 * (p as f64 / m as f64);
-                acc += table.moments([mu0, (1.0 - mu0) * 0.6, (1.0 - mu0) * 0.4])[0][0];
-            }
-        });
+        // The scalar loops compiled with FMA where the processor has it, as the single-point
+        // functions are (elsewhere `f64::mul_add` is a library call).
+        #[cfg_attr(target_arch = "x86_64", target_feature(enable = "fma"))]
+        fn eigen_loop(q: &[f64], m: usize) -> f64 {
+            (0..m).map(|p| sym_eigen(&[q[p], q[m + p], q[2 * m + p], q[3 * m + p], q[4 * m + p], q[5 * m + p]]).values[0]).sum()
+        }
+        #[cfg_attr(target_arch = "x86_64", target_feature(enable = "fma"))]
+        fn table_loop(table: &MomentTable, m: usize) -> f64 {
+            (0..m)
+                .map(|p| {
+                    let mu0 = 0.34 + 0.6 * (p as f64 / m as f64);
+                    table.moments([mu0, (1.0 - mu0) * 0.6, (1.0 - mu0) * 0.4])[0][0]
+                })
+                .sum()
+        }
+        #[cfg(target_arch = "x86_64")]
+        assert!(std::arch::is_x86_feature_detected!("fma"), "the timing example expects FMA");
+        // SAFETY: the processor has FMA (checked above).
+        let t_eig = best(&mut || acc += unsafe { eigen_loop(&q, m) });
+        // SAFETY: as above.
+        let t_tab = best(&mut || acc += unsafe { table_loop(&table, m) });
         let t_all = best(&mut || {
             closure.contract(&q, &a, &mut out).unwrap();
         });
