@@ -61,20 +61,20 @@ fn orthogonal<T: Real>(w: Vec3<T>) -> Vec3<T> {
     scale(u, T::splat(1.0) / dot(u, u).sqrt())
 }
 
-/// First stage of [`sym_eigen`]: the extreme eigenvalue furthest from the middle one, whether it
+/// First step of [`sym_eigen`]: the extreme eigenvalue furthest from the middle one, whether it
 /// is the top one, and whether Q is a multiple of I.
 #[derive(Clone, Copy)]
-pub struct Extreme<T: Real> {
+struct Extreme<T: Real> {
     mean: T,
     value: T,
     top: T::Mask,
     scalar: T::Mask,
 }
 
-/// Second stage of [`sym_eigen`]: the isolated unit eigenvector `w` and an orthonormal basis
+/// Second step of [`sym_eigen`]: the isolated unit eigenvector `w` and an orthonormal basis
 /// `u, v` of its complement.
 #[derive(Clone, Copy)]
-pub struct Basis<T> {
+struct Basis<T> {
     w: Vec3<T>,
     u: Vec3<T>,
     v: Vec3<T>,
@@ -89,10 +89,11 @@ pub fn sym_eigen<T: Real>(q: &[T; 6]) -> Eigen<T> {
     finish(q, &x, &b)
 }
 
-/// [`sym_eigen`] of the first `n` matrices of a block, stage by stage over the block and two
-/// vectors at a time ([`Pair`]): each stage's dependency chain (square roots and divisions) is
-/// long, so the processor needs several independent ones in flight, which one matrix at a time
-/// it does not get. The same operations per lane as [`sym_eigen`], so the same bits.
+/// [`sym_eigen`] of the first `n` matrices of a block, two vectors at a time as one [`Pair`]:
+/// the decomposition is one long chain of dependent square roots and divisions, and the pair
+/// interleaves two independent chains instruction by instruction, which consecutive matrices
+/// one at a time do not get from the processor (measured in `docs/closure.md`). The same
+/// operations per lane as [`sym_eigen`], so the same bits.
 #[inline(always)]
 pub fn sym_eigen_block<T: Real, const B: usize>(q: &[[T; 6]; B], n: usize, out: &mut [Eigen<T>; B]) {
     let mut v = 0;
