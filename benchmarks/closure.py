@@ -32,6 +32,7 @@ from activefiber.closure.table import graded_breaks
 from _common import cpu_model
 
 N = 64
+PASSES = 5
 OUT = Path(__file__).resolve().parent / "results" / "closure.md"
 
 
@@ -131,36 +132,45 @@ def main() -> None:
         designs.append((f"shipped patches {patches}, terms i + j <= {d}", fit.triangle(shipped, d)))
     designs.append((f"shipped: patches {patches}, degree {shipped.degree}, terms i + j <= {shipped_d}", shipped))
 
+    # Outputs allocated once, as the time step does (a fresh 64³ result costs its page faults).
+    out6 = np.empty_like(a6)
     activefiber.set_num_threads(1)
     t_np = best_time(lambda: numpy_contract(shipped, q[: m // 8], a[: m // 8]), 2)[1] * 8
     rows = []
     for name, table in designs:
         err = float(np.abs(table.moments(*pts) - exact).max())
         core = engine(table)
-        core.contract(q6, a6)
-        wall, cpu = best_time(lambda: core.contract(q6, a6), 5)
+        core.contract(q6, a6, out6)
+        wall, cpu = best_time(lambda: core.contract(q6, a6, out6), 5)
         rows.append((name, table.degree, err, 1e9 * cpu / m, 1e9 * wall / m, m / cpu / 1e6))
         print(rows[-1])
 
     core = engine(shipped)
     a2 = np.ascontiguousarray(np.stack([a6, a6[::-1]]))
-    through, pair, smooth = {}, {}, {}
+    out2 = np.empty_like(a2)
     q6s = smooth_q_field(N)
     run_fields = [(Path(r).name, latest_q(r)) for r in args.runs]
-    from_runs = {name: {} for name, _ in run_fields}
-    for threads in (1, 2):
-        activefiber.set_num_threads(threads)
-        core.contract(q6, a6)
-        wall, cpu = best_time(lambda: core.contract(q6, a6), 10)
-        through[threads] = (m / wall / 1e6, cpu / wall)
-        wall, cpu = best_time(lambda: core.contract(q6, a2), 5)
-        pair[threads] = (2 * m / wall / 1e6, cpu / wall)
-        wall, cpu = best_time(lambda: core.contract(q6s, a6), 10)
-        smooth[threads] = (m / wall / 1e6, cpu / wall)
-        for name, qr in run_fields:
-            ar = np.ascontiguousarray(rng.normal(size=qr.shape))
-            wall, cpu = best_time(lambda: core.contract(qr, ar), 10)
-            from_runs[name][threads] = (qr[0].size / wall / 1e6, cpu / wall, qr.shape[1])
+    cases = [("random", q6, a6, out6, 1), ("pair", q6, a2, out2, 2), ("smooth", q6s, a6, out6, 1)]
+    for name, qr in run_fields:
+        ar = np.ascontiguousarray(rng.normal(size=qr.shape))
+        cases.append((name, qr, ar, np.empty_like(ar), 1))
+    # Best over PASSES passes a few seconds apart: this machine's speed drifts by tens of percent
+    # over minutes, and the capacity, not a slow spell, is what a row should report.
+    best = {}
+    for p in range(PASSES):
+        time.sleep(2.0 if p else 0.0)
+        for threads in (1, 2):
+            activefiber.set_num_threads(threads)
+            for name, qc, ac, oc, fields in cases:
+                core.contract(qc, ac, oc)
+                wall, cpu = best_time(lambda: core.contract(qc, ac, oc), 5)
+                rate = fields * qc[0].size / wall / 1e6
+                if rate > best.get((name, threads), (0.0,))[0]:
+                    best[(name, threads)] = (rate, cpu / wall)
+    through = {t: best[("random", t)] for t in (1, 2)}
+    pair = {t: best[("pair", t)] for t in (1, 2)}
+    smooth = {t: best[("smooth", t)] for t in (1, 2)}
+    from_runs = {name: {t: best[(name, t)] + (qr.shape[1],) for t in (1, 2)} for name, qr in run_fields}
     # Accuracy of the engine against the NumPy reference on the same field (same table).
     b6, _ = core.contract(q6, a6)
     ref = numpy_contract(shipped, q[:4096], a[:4096])
@@ -174,10 +184,11 @@ def main() -> None:
         "# Bingham closure: work-precision and throughput",
         "",
         f"Machine: {nproc} cores, {cpu_model()}; date {date}; load average at the end "
-        f"{load[0]:.1f} (the machine is shared; timings are best of several runs).",
+        f"{load[0]:.1f} (the machine is shared; each throughput row is the best of {PASSES} passes of 5 "
+        "calls, the passes a few seconds apart).",
         f"Check set: {pts[0].size} eigenvalue triples over the feasible set (random, r clustered to "
         "μ3 = 3e-6, oblate and prolate edges, isotropic neighbourhood, μ1 = 0.98 and 0.995 lines).",
-        f"Cost: `contract` of {N}³ random feasible Q (eigenvalues Dirichlet(0.7)) with symmetric A, 1 thread.",
+        f"Cost: `contract` of {N}³ random feasible Q (eigenvalues Dirichlet(0.7)) with symmetric A, 1 thread, into an output allocated once (as the time step does).",
         "",
         "## Work-precision (1 thread)",
         "",
@@ -206,8 +217,10 @@ def main() -> None:
             lines.append(f"| {threads} | latest checkpoint of `{name}` ({n_run}³) | 1 | {rate:.2f} | {ratio:.2f} |")
     lines += [
         "",
-        f"Target 20 M/s on 2 threads at max error 1e-10: "
-        f"{'met' if through[2][0] >= 20 else 'not met'} ({through[2][0]:.1f} M/s wall).",
+        "Target 20 M/s on 2 threads at max error 1e-10, one A field: "
+        + "; ".join(f"{label} {rate:.1f} M/s ({'met' if rate >= 20 else 'not met'})" for label, rate in
+                    [("random per point", through[2][0]), ("smooth", smooth[2][0])]
+                    + [(f"`{name}`", by[2][0]) for name, by in from_runs.items()]) + ".",
         f"Engine vs NumPy reference on the same points: max difference {dev:.1e}.",
         "CPU time / wall time well below the thread count means the other core was busy with other "
         "processes (shared machine). Per-stage cost: `cargo run --release -p activefiber-closure "

@@ -172,6 +172,26 @@ def test_stacked_fields_equal_separate_contractions():
         assert np.abs(b[:, rows, cols].T.reshape(6, 4, 4, 4) - one).max() <= 1e-15
 
 
+def test_contract_into_out_equals_allocating_call_and_checks_out():
+    rng = np.random.default_rng(31)
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 27), axis=1)
+    rot = rotations(rng, 27)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, 3, 3, 3))
+    a6 = rng.normal(size=(2, 6, 3, 3, 3))
+    fresh, _ = closure.contract_fields(q6, a6)
+    out = np.full_like(a6, np.nan)
+    got, projected = closure.contract_fields(q6, a6, out)
+    assert got is out and projected == 0 and np.array_equal(out, fresh)
+    with pytest.raises(ValueError, match=r"out: shape \[6, 3, 3, 3\] is not allowed"):
+        closure.contract_fields(q6, a6, np.zeros((6, 3, 3, 3)))
+    with pytest.raises(ValueError, match="out: expected a numpy array of dtype float64"):
+        closure.contract_fields(q6, a6, np.zeros(a6.shape, np.float32))
+    with pytest.raises(ValueError, match="out: the array cannot be written"):
+        closure.contract_fields(q6, a6, a6)
+
+
 def test_empty_and_non_finite_input():
     assert closure.contract(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))).shape == (0, 3, 3)
     assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)

@@ -1,19 +1,33 @@
 //! Per-stage timing of the closure kernel: `cargo run --release -p activefiber-closure --example timing`.
 //!
-//! A synthetic table of the shipped size (27 x 27 patches, degree 9, terms i + j <= 8) on
-//! synthetic Q (random eigenvalues, small random off-diagonals), or on a Q field read from the
-//! raw little-endian f64 file `QFILE` (shape (6, m), e.g. a checkpoint's `q` written with
-//! numpy's `tofile`). Prints the best of many short batches (filters out preemption on a shared
+//! A synthetic table of the shipped size (27 x 27 patches, degree 9, terms i + j <= 8), or the
+//! table in the raw little-endian f64 file `TABLEFILE` (`len(r_breaks), len(s_breaks), degree`,
+//! then `r_breaks`, `s_breaks` and `coeffs`, as `benchmarks/closure_stages.py` writes the
+//! shipped one), on synthetic Q (random eigenvalues, small random off-diagonals), or on a Q field
+//! read from the raw little-endian f64 file `QFILE` (shape (6, m), e.g. a checkpoint's `q`
+//! written with numpy's `tofile`). Prints the best of many short batches (filters out preemption on a shared
 //! machine), in ns per point: the scalar eigen-decomposition and table, and `contract` (one A
 //! field) on 1 and 2 threads.
 use activefiber_closure::{sym_eigen, BinghamClosure, MomentTable};
 use std::time::Instant;
 
 fn main() {
-    let n = 10;
-    let breaks: Vec<f64> = (0..=27).map(|i| i as f64 / 27.0).collect();
-    let coeffs: Vec<f64> = (0..27 * 27 * 3 * n * n).map(|t| if (t / n) % n + t % n + 2 <= n { 1e-3 } else { 0.0 }).collect();
-    let table = MomentTable::new(&breaks, &breaks, n - 1, &coeffs).unwrap();
+    let table = match std::env::var("TABLEFILE") {
+        Ok(path) => {
+            let v = read_f64(&path);
+            let (nr, ns, degree) = (v[0] as usize, v[1] as usize, v[2] as usize);
+            let (r, rest) = v[3..].split_at(nr);
+            let (s, coeffs) = rest.split_at(ns);
+            MomentTable::new(r, s, degree, coeffs).unwrap()
+        }
+        Err(_) => {
+            let n = 10;
+            let breaks: Vec<f64> = (0..=27).map(|i| i as f64 / 27.0).collect();
+            let coeffs: Vec<f64> = (0..27 * 27 * 3 * n * n).map(|t| if (t / n) % n + t % n + 2 <= n { 1e-3 } else { 0.0 }).collect();
+            MomentTable::new(&breaks, &breaks, n - 1, &coeffs).unwrap()
+        }
+    };
+    eprintln!("table: degree {}, terms i + j <= {}", table.degree(), table.total_degree());
     let closure = BinghamClosure::new(table.clone(), 1e-10).unwrap();
     let mut seed = 12345u64;
     let mut rnd = || {
@@ -21,7 +35,7 @@ fn main() {
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let q: Vec<f64> = match std::env::var("QFILE") {
-        Ok(path) => std::fs::read(path).unwrap().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect(),
+        Ok(path) => read_f64(&path),
         Err(_) => {
             let m = 1 << 14;
             let mut q = vec![0.0; 6 * m];
@@ -85,4 +99,9 @@ fn main() {
         });
         println!("ns/point, 2 threads: contract {t2:.1}");
     });
+}
+
+/// The little-endian f64 values of a raw file.
+fn read_f64(path: &str) -> Vec<f64> {
+    std::fs::read(path).unwrap().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect()
 }

@@ -1,6 +1,6 @@
 //! `BinghamClosure`: the fitted Bingham closure, `S_B(Q):A` and the full fourth moment.
 
-use crate::arrays::f64_array;
+use crate::arrays::{f64_array, f64_array_mut};
 use crate::call::detached;
 use crate::errors::{Kind, ToPyErr};
 use activefiber_closure::{BinghamClosure, ClosureError, MomentTable};
@@ -59,8 +59,11 @@ impl PyBinghamClosure {
     }
 
     /// `S_B(Q):A` on `(6, ...)` fields, or on `k` stacked A fields `(k, 6, ...)` sharing Q;
-    /// returns `(out, projected)` with `out` shaped like `a`.
-    fn contract<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
+    /// returns `(out, projected)` with `out` shaped like `a`. With `out` given (float64,
+    /// C-contiguous, the shape of `a`), the result is written there and no memory is allocated,
+    /// as in the time step.
+    #[pyo3(signature = (q, a, out=None))]
+    fn contract<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, usize)> {
         let q = f64_array(q, "q")?;
         let a = f64_array(a, "a")?;
         sym_field_shape("q", q.shape())?;
@@ -74,12 +77,21 @@ impl PyBinghamClosure {
         }
         let shape = a.shape().to_vec();
         let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
+        if let Some(target) = out {
+            let mut rw = f64_array_mut(target, "out", "q or a")?;
+            if rw.shape() != shape.as_slice() {
+                return Err(PyValueError::new_err(format!("out: shape {:?} is not allowed; expected the shape of a, {shape:?}", rw.shape())));
+            }
+            let os = rw.as_slice_mut().expect("checked contiguous");
+            let count = detached(py, || self.core.contract_many(qs, as_, os))?;
+            return Ok((target.clone(), count));
+        }
         let (out, count) = detached(py, || {
             let mut out = ArrayD::<f64>::zeros(IxDyn(&shape));
             let count = self.core.contract_many(qs, as_, out.as_slice_mut().expect("fresh array"))?;
             Ok::<_, ClosureError>((out, count))
         })?;
-        Ok((out.into_pyarray(py), count))
+        Ok((out.into_pyarray(py).into_any(), count))
     }
 
     /// Full fourth moments of a `(6, m)` field; returns `(S of shape (m, 3, 3, 3, 3), projected)`.

@@ -2,13 +2,12 @@
 //! explicit-Euler time-step limit (`activefiber_fiber`). Points are `(M + 1, 3)`; `Q_mid` is
 //! `(M, 6)` symmetric components `xx, xy, xz, yy, yz, zz` (the Python layer converts `(M, 3, 3)`).
 
-use crate::arrays::{check_shape, f64_array};
+use crate::arrays::{check_shape, f64_array, f64_array_mut};
 use crate::call::detached;
 use crate::errors::{Kind, ToPyErr};
 use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
 use ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use std::sync::Mutex;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -115,16 +114,9 @@ impl PyFiberMechanics {
     fn forces_into(&self, py: Python<'_>, x: &Bound<'_, PyAny>, q_mid: Option<&Bound<'_, PyAny>>, out: &Bound<'_, PyAny>) -> PyResult<Parts> {
         let arrays = FiberArrays::new(x, q_mid)?;
         let (xs, qs) = arrays.slices()?;
-        let out = out
-            .cast::<PyArrayDyn<f64>>()
-            .map_err(|_| PyValueError::new_err("out: expected a numpy array of dtype float64"))?;
-        let mut out = out
-            .try_readwrite()
-            .map_err(|e| PyValueError::new_err(format!("out: the array cannot be written ({e}); it must not alias X")))?;
+        let mut out = f64_array_mut(out, "out", "X")?;
         check_shape("out", out.shape(), &[Some(xs.len() / 3), Some(3)], "the shape of X")?;
-        let os = out
-            .as_slice_mut()
-            .map_err(|_| PyValueError::new_err("out: the array must be C-contiguous"))?;
+        let os = out.as_slice_mut().expect("checked contiguous");
         let p = self.params;
         let en = detached(py, || {
             let mut mech = self.mech.lock().unwrap_or_else(|e| e.into_inner());

@@ -78,7 +78,7 @@ def contract(Q, A, return_projected: bool = False):
     return (out, count) if return_projected else out
 
 
-def contract_fields(q6: np.ndarray, a6: np.ndarray):
+def contract_fields(q6: np.ndarray, a6: np.ndarray, out: np.ndarray | None = None):
     """``S_B(Q):A`` on structure-of-arrays fields, as the time step stores them.
 
     Parameters
@@ -88,14 +88,17 @@ def contract_fields(q6: np.ndarray, a6: np.ndarray):
     a6 : ndarray, shape (6, ...) or (k, 6, ...), float64, C-contiguous
         One or ``k`` stacked tensor fields; stacking shares the eigen-decomposition and the table
         evaluation of each point between them.
+    out : ndarray, shape of ``a6``, float64, C-contiguous, optional
+        Written with the result (nothing is allocated, as in the time step); it must not share
+        memory with ``q6`` or ``a6``.
 
     Returns
     -------
-    b6 : ndarray, shape of ``a6``
+    b6 : ndarray, shape of ``a6`` (``out`` itself when given)
     projected : int
         Number of points whose Q was infeasible beyond :data:`TOLERANCE` and was projected.
     """
-    return engine_closure().contract(q6, a6)
+    return engine_closure().contract(q6, a6, out)
 
 
 def fourth_moment(Q, return_projected: bool = False):
