@@ -157,8 +157,13 @@ def main() -> None:
     # Best over PASSES passes a few seconds apart: this machine's speed drifts by tens of percent
     # over minutes, and the capacity, not a slow spell, is what a row should report.
     best = {}
+    # A fixed reference workload timed in the same passes, so that tables from different runs
+    # can be compared across the machine's drift: NumPy's FFT of a 64³ complex array (1 thread).
+    ref_field = np.exp(1j * np.arange(N**3).reshape(N, N, N) * 0.001)
+    ref_ms = np.inf
     for p in range(PASSES):
         time.sleep(2.0 if p else 0.0)
+        ref_ms = min(ref_ms, 1e3 * best_time(lambda: np.fft.fftn(ref_field), 5)[0])
         for threads in (1, 2):
             activefiber.set_num_threads(threads)
             for name, qc, ac, oc, fields in cases:
@@ -186,6 +191,8 @@ def main() -> None:
         f"Machine: {nproc} cores, {cpu_model()}; date {date}; load average at the end "
         f"{load[0]:.1f} (the machine is shared; each throughput row is the best of {PASSES} passes of 5 "
         "calls, the passes a few seconds apart).",
+        f"Machine-speed reference in the same passes: `numpy.fft.fftn` of a {N}³ complex array took "
+        f"{ref_ms:.1f} ms (a slower machine state raises it and lowers every row below).",
         f"Check set: {pts[0].size} eigenvalue triples over the feasible set (random, r clustered to "
         "μ3 = 3e-6, oblate and prolate edges, isotropic neighbourhood, μ1 = 0.98 and 0.995 lines).",
         f"Cost: `contract` of {N}³ random feasible Q (eigenvalues Dirichlet(0.7)) with symmetric A, 1 thread, into an output allocated once (as the time step does).",

@@ -5,9 +5,10 @@
 //! then `r_breaks`, `s_breaks` and `coeffs`, as `benchmarks/closure_stages.py` writes the
 //! shipped one), on synthetic Q (random eigenvalues, small random off-diagonals), or on a Q field
 //! read from the raw little-endian f64 file `QFILE` (shape (6, m), e.g. a checkpoint's `q`
-//! written with numpy's `tofile`). Prints the best of many short batches (filters out preemption on a shared
-//! machine), in ns per point: the scalar eigen-decomposition and table, and `contract` (one A
-//! field) on 1 and 2 threads.
+//! written with numpy's `tofile`). Prints the best of `REPS` (default 30) short batches (filters
+//! out preemption on a shared machine), in ns per point: the scalar eigen-decomposition and
+//! table, and `contract` (one A field) on 1 and 2 threads. `benchmarks/closure_instructions.py`
+//! runs it under callgrind with `REPS=1` to count instructions per stage.
 use activefiber_closure::{sym_eigen, BinghamClosure, MomentTable};
 use std::time::Instant;
 
@@ -54,9 +55,10 @@ fn main() {
     let m = q.len() / 6;
     let a: Vec<f64> = (0..6 * m).map(|_| rnd()).collect();
     let mut out = vec![0.0; 6 * m];
+    let reps: usize = std::env::var("REPS").map(|r| r.parse().expect("REPS: a positive integer")).unwrap_or(30);
     let best = |f: &mut dyn FnMut()| {
         let mut best = f64::INFINITY;
-        for _ in 0..30 {
+        for _ in 0..reps {
             let t = Instant::now();
             f();
             best = best.min(t.elapsed().as_secs_f64());

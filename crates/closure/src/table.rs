@@ -302,18 +302,18 @@ impl MomentTable {
         let (n, d) = (shape.n(), shape.d());
         let zero = T::splat(0.0);
         let mut g = [zero; 3];
-        let mut t = 0;
-        for i in 0..n {
-            let mut acc = [zero; 3];
-            for j in 0..row_len(n, d, i) {
-                for k in 0..3 {
-                    acc[k] = T::splat(unsafe { *c.add(PAD * (t + j) + k) }).mul_add(ty[j], acc[k]);
+        // One moment at a time: the `ty` vectors, one accumulator and the sum then fit in the
+        // registers (all three moments at once spilled, and cost more than the point sums).
+        for k in 0..3 {
+            let mut t = 0;
+            for i in 0..n {
+                let mut acc = zero;
+                for j in 0..row_len(n, d, i) {
+                    acc = T::splat(unsafe { *c.add(PAD * (t + j) + k) }).mul_add(ty[j], acc);
                 }
+                g[k] = acc.mul_add(tx[i], g[k]);
+                t += row_len(n, d, i);
             }
-            for k in 0..3 {
-                g[k] = acc[k].mul_add(tx[i], g[k]);
-            }
-            t += row_len(n, d, i);
         }
         g
     }
