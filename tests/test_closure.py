@@ -152,13 +152,22 @@ def test_shipped_table_records_format_and_accuracy():
     assert t.metadata["max_error_S"] <= 1e-10
 
 
+ROWS, COLS = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
+
+
+def feasible_grid_field(rng, n):
+    """Random feasible Q at the points of an n³ grid: as (n³, 3, 3) tensors and as the
+    structure-of-arrays (6, n, n, n) field of the time step."""
+    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], n**3), axis=1)
+    rot = rotations(rng, n**3)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    return q, np.ascontiguousarray(q[:, ROWS, COLS].T.reshape(6, n, n, n))
+
+
 def test_stacked_fields_equal_separate_contractions():
     rng = np.random.default_rng(23)
-    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 64), axis=1)
-    rot = rotations(rng, 64)
-    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
-    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
-    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, 4, 4, 4))
+    q, q6 = feasible_grid_field(rng, 4)
+    rows, cols = ROWS, COLS
     a6 = rng.normal(size=(2, 6, 4, 4, 4))
     both, projected = closure.contract_fields(q6, a6)
     assert projected == 0 and both.shape == a6.shape
@@ -174,11 +183,7 @@ def test_stacked_fields_equal_separate_contractions():
 
 def test_contract_into_out_equals_allocating_call_and_checks_out():
     rng = np.random.default_rng(31)
-    mu = -np.sort(-rng.dirichlet([1.0, 1.0, 1.0], 27), axis=1)
-    rot = rotations(rng, 27)
-    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
-    rows, cols = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
-    q6 = np.ascontiguousarray(q[:, rows, cols].T.reshape(6, 3, 3, 3))
+    _, q6 = feasible_grid_field(rng, 3)
     a6 = rng.normal(size=(2, 6, 3, 3, 3))
     fresh, _ = closure.contract_fields(q6, a6)
     out = np.full_like(a6, np.nan)
