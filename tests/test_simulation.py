@@ -331,3 +331,27 @@ def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path):
     (x1, q1, moved), (x2, q2, _) = states
     assert moved > 1e-6 and np.abs(q1 - q1.mean(axis=(1, 2, 3), keepdims=True)).max() > 1e-4
     assert np.array_equal(x1, x2) and np.array_equal(q1, q2)
+
+
+def test_translational_diffusion_decays_a_mode_by_the_implicit_multiplier(tmp_path):
+    """Passive suspension (σ_a = 0, D_R = 0): Q' = ε cos(x) in Q_xy decays by exactly
+    1 / (1 + Δt D_T k_h²) per step, k_h² = 4 sin²(h/2)/h² the 7-point Laplacian's symbol."""
+    n, D_T, dt, steps = 16, 0.05, 0.1, 20
+    scene = Scene.from_dict({
+        "domain": {"kind": "periodic", "n": n, "length": 2 * np.pi},
+        "suspension": {"sigma_a": 0.0, "D_R": 0.0, "D_T": D_T, "perturbation": 0.0},
+        "fiber": {"enabled": False},
+        "time": {"dt": dt, "steps": steps},
+        "output": {"path": str(tmp_path / "diffusion.h5"), "every": steps, "fields": "none"},
+    })
+    sim = Simulation(scene, cache_dir=False).build()
+    h = scene.domain.h
+    x = (np.arange(n) + 0.5) * h - np.pi
+    q = sim.stepper.q()
+    q[1] += 1e-3 * np.cos(x)[:, None, None]
+    sim.stepper.set_state(0, 0.0, np.ascontiguousarray(q))
+    sim.stepper.run(steps)
+    ratio = np.sum(sim.stepper.q()[1] * np.cos(x)[:, None, None]) / np.sum(q[1] * np.cos(x)[:, None, None])
+    sim.close()
+    k2 = 4 * np.sin(h / 2) ** 2 / h**2
+    assert ratio == pytest.approx((1 + dt * D_T * k2) ** -steps, rel=1e-12)

@@ -145,3 +145,36 @@ def test_bad_scenes_and_arguments_raise_value_error_before_formation():
         dom.solve_helmholtz(g, KAPPA, np.zeros((nb, 3)))
     with pytest.raises(ValueError, match="kappa"):
         dom.solve_helmholtz(g, -1.0, np.zeros((nb, 2)))
+
+
+@pytest.mark.parametrize("nu", [0.0, 1.0])
+def test_anchored_q_relaxes_to_the_harmonic_extension_of_the_boundary_value(nu, tmp_path):
+    """Passive suspension, D_R = 0, D_T = 1: the steady Q solves ΔQ = 0 inside with
+    Q = Q_b = ν nn + (1 - ν)/2 (I - nn) on the sphere. nn - I/3 is the trace on the unit sphere
+    of the harmonic l = 2 field xx - r² I/3, so Q = a I + b (xx - r² I/3 + I/3) with
+    a = (1 - ν)/2, b = (3ν - 1)/2. Plain IB is first order at the wall with a large constant: at
+    n = 32 the error inside r < 0.7 is 4% of |b|; a 20% change of ν nn (at ν = 1) or of
+    (1 - ν)/2 (at ν = 0) moves the solution there by 13% and 7% of |b|."""
+    from activefiber import Scene, Simulation
+
+    n, length = 32, 2.8
+    scene = Scene.from_dict({
+        "domain": {"kind": "sphere", "n": n, "length": length},
+        "suspension": {"sigma_a": 0.0, "D_R": 0.0, "D_T": 1.0, "beta": 0.0, "nu": nu, "perturbation": 0.0},
+        "fiber": {"enabled": False},
+        "time": {"dt": 1.0, "steps": 20},
+        "output": {"path": str(tmp_path / "anchoring.h5"), "every": 20, "fields": "none"},
+    })
+    sim = Simulation(scene, cache_dir=tmp_path / "cache").build()
+    sim.stepper.run(20)  # (I - Δ) per step: the slowest mode decays by 1/(1 + π²) a step
+    q = sim.stepper.q()
+    sim.close()
+    x = PeriodicGrid(n, length).nodes("center")
+    r2 = np.einsum("...i,...i->...", x, x)
+    a, b = (1 - nu) / 2, (3 * nu - 1) / 2
+    inner = r2 < 0.7**2
+    for c, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        d = float(i == j)
+        exact = a * d + b * (x[..., i] * x[..., j] - r2 * d / 3 + d / 3)
+        err = np.abs(q[c] - exact)[inner].max()
+        assert err < 0.06 * abs(b), (nu, (i, j), err)

@@ -141,6 +141,33 @@ def _cmd_movie(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    """Run or resume the reproduction's run set into a directory (finished runs are skipped)."""
+    from .reproduce import RUNS, figures_and_tables, run_all, status
+
+    known = {r.name for r in RUNS}
+    unknown = sorted((set(args.only or ()) | set(args.overwrite or ())) - known)
+    if unknown:
+        print(f"activefiber reproduce: unknown run(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}",
+              file=sys.stderr)
+        return 2
+    if args.status:
+        for spec, state in status(args.directory, args.only, args.tiny):
+            print(f"{spec.name:28s} {state}")
+        return 0
+    failed = {}
+    if not args.figures_only:
+        codes = run_all(args.directory, jobs=args.jobs, names=args.only, overwrite=tuple(args.overwrite or ()),
+                        tiny=args.tiny)
+        failed = {k: v for k, v in codes.items() if v != 0}
+    for path in figures_and_tables(args.directory, args.only, args.tiny):
+        print(path)
+    for name, code in failed.items():
+        print(f"activefiber reproduce: {name} exited with {code} (log: {args.directory}/logs/{name}.log)",
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="activefiber", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -179,6 +206,16 @@ def _build_parser() -> argparse.ArgumentParser:
     movie.add_argument("--size", type=int, default=480, help="frame side in pixels, a multiple of 16")
     movie.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     movie.set_defaults(func=_cmd_movie)
+    rep = sub.add_parser("reproduce", help="run or resume the paper's reproduction run set into a directory")
+    rep.add_argument("directory", help="where the run files, scenes and logs go")
+    rep.add_argument("--jobs", type=int, default=2, help="runs at a time, sharing the cores (default 2)")
+    rep.add_argument("--only", nargs="+", metavar="NAME", help="only these runs")
+    rep.add_argument("--overwrite", nargs="+", metavar="NAME", help="rerun these even if finished")
+    rep.add_argument("--status", action="store_true", help="print each run's status and exit")
+    rep.add_argument("--figures-only", action="store_true", help="only draw figures and tables of finished runs")
+    rep.add_argument("--tiny", action="store_true",
+                     help="every run shrunk to n = 16 and 12 steps: checks the whole pipeline in minutes")
+    rep.set_defaults(func=_cmd_reproduce)
     return p
 
 

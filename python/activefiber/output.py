@@ -10,6 +10,8 @@ Layout (format version 1, documented in ``docs/output.md``)::
     /fields/<name>         (F, ...) full fields or mid-plane (z = 0) cross sections
     /diagnostics/<name>    (F,) per-frame diagnostics
     /timings/<phase>       (F,) seconds spent per phase since the previous frame
+    /geometry/<name>       node coordinates of the stored fields' cells, for the XDMF sidecar:
+                           cell_nodes (n+1, n+1, n+1, 3) or section_nodes (n+1, n+1, 3)
     /checkpoint/slot0, slot1   two alternating copies of the exact state
     /checkpoint/meta (2, 4)    per slot: valid, step, frames written, time
 
@@ -115,6 +117,8 @@ class RunWriter:
             self._series("tracers/X", (lay["tracers"], 3))
         for name, shape in lay.get("fields", {}).items():
             self._series(f"fields/{name}", tuple(shape), "f4" if lay.get("single_precision_fields") else "f8")
+        for name, coords in lay.get("geometry", {}).items():
+            f.create_dataset(f"geometry/{name}", data=coords)
         for name in lay.get("diagnostics", []):
             self._series(f"diagnostics/{name}", ())
         for name in lay.get("timings", []):

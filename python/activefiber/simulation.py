@@ -287,8 +287,12 @@ class Simulation:
             state["fiber"] = (fiber.shape, "f8")
         if tracers is not None:
             state["tracers"] = (tracers.shape, "f8")
+        from .xdmf import node_coordinates
+
+        geometry = {} if kind == "none" else dict([node_coordinates(self.scene.domain, kind)])
         return {"fiber": 0 if fiber is None else fiber.shape[0], "tracers": 0 if tracers is None else tracers.shape[0],
-                "fields": fields, "diagnostics": diags, "timings": list(PHASES), "state": state}
+                "fields": fields, "diagnostics": diags, "timings": list(PHASES), "state": state,
+                "geometry": geometry}
 
     def build(self) -> "Simulation":
         """Initial state, stepper (sphere matrices formed or loaded) and run file."""
@@ -380,7 +384,8 @@ class Simulation:
         from .xdmf import write_xdmf
 
         lay = self.writer.layout
-        write_xdmf(self.path, self.scene, self.writer.f["frames/time"][...], lay["fiber"], lay["tracers"])
+        write_xdmf(self.path, self.scene, self.writer.f["frames/time"][...], lay["fiber"], lay["tracers"],
+                   nodes="geometry" in self.writer.f)
 
     def write_checkpoint(self):
         self.writer.write_checkpoint(self.step, self.time, self.state())

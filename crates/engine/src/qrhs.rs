@@ -134,6 +134,22 @@ mod tests {
     }
 
     #[test]
+    fn advection_and_closure_terms_enter_as_minus_u_grad_q_and_minus_two_s_a() {
+        // ∂Q/∂t = -u·∇Q - 2 S:A + …: with G = 0 and Q = I/3 only those two terms act
+        let q = vec![1.0 / 3.0, 0.0, 0.0, 1.0 / 3.0, 0.0, 1.0 / 3.0];
+        let adv = vec![0.3, -0.1, 0.2, 0.05, 0.7, -0.4];
+        let sa = vec![0.01, 0.02, -0.03, 0.04, 0.05, -0.06];
+        let g = vec![0.0; 9];
+        let mut out = vec![0.0; 6];
+        let p = SuspensionParams { sigma_a: -1.0, d_t: 0.0, d_r: 0.0, beta: 0.0 };
+        let dt = 0.5;
+        q_rhs(&p, dt, &q, &g, &adv, &sa, None, &mut out);
+        for c in 0..6 {
+            assert!((out[c] - (q[c] - dt * (adv[c] + 2.0 * sa[c]))).abs() < 1e-15, "component {c}: {}", out[c]);
+        }
+    }
+
+    #[test]
     fn velocity_gradient_term_is_g_q_plus_q_gt() {
         // Q = I/3 + small xy part; G = simple shear du_x/dy = 1
         let q = vec![0.4, 0.05, 0.0, 0.3, 0.0, 0.3];

@@ -35,7 +35,10 @@ pub struct Suspension {
     a: Vec<f64>,
     sa: Vec<f64>,
     h: Vec<f64>,
+    /// The tangent tensor `T` at centres: formed from the fiber each step, or imposed.
     t: Vec<f64>,
+    /// `T` is held fixed ([`Suspension::impose_tangent`]) instead of formed from a fiber.
+    t_imposed: bool,
     work: Vec<f64>,
 }
 
@@ -46,7 +49,23 @@ impl Suspension {
             return Err(EngineError::Invalid(format!("Q: {} values given, expected 6 n³ = {}", q.len(), 6 * size)));
         }
         let z6 = || vec![0.0; 6 * size];
-        Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), work: vec![0.0; 3 * size] })
+        Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), t_imposed: false, work: vec![0.0; 3 * size] })
+    }
+
+    /// Hold the tangent tensor fixed at the uniform `T = ττ` instead of forming it from a
+    /// fiber: with `|τ| = 1` this is the space-filling fiber along τ, frozen, of the linear
+    /// stability analysis' base state (`activefiber.stability`); a smaller `|τ|²` is the area
+    /// fraction of a lattice of such fibers. Only for a stepper without a fiber.
+    pub fn impose_tangent(&mut self, tau: [f64; 3]) -> Result<(), EngineError> {
+        if !tau.iter().all(|v| v.is_finite()) {
+            return Err(EngineError::Invalid(format!("imposed tangent {tau:?} is not allowed: the components must be finite")));
+        }
+        let size = self.t.len() / 6;
+        for (c, &(i, j)) in SYM_COMPONENTS.iter().enumerate() {
+            self.t[c * size..(c + 1) * size].fill(tau[i] * tau[j]);
+        }
+        self.t_imposed = true;
+        Ok(())
     }
 }
 
@@ -78,6 +97,9 @@ impl Stepper {
         let drives = fiber.is_some() || suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0);
         if drives && flow.is_none() {
             return Err(EngineError::Invalid("a scene with a fiber or an active suspension needs a flow solver".into()));
+        }
+        if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.t_imposed) {
+            return Err(EngineError::Invalid("an imposed tangent field replaces the fiber's: a scene has one or the other".into()));
         }
         let size = grid.size();
         let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false };
@@ -221,7 +243,7 @@ impl Stepper {
         // 4. The suspension.
         if let Some(s) = self.suspension.as_mut() {
             let u = &self.u;
-            let with_t = self.fiber.is_some() && beta != 0.0;
+            let with_t = beta != 0.0 && (self.fiber.is_some() || s.t_imposed);
             timers.time(Phase::Pointwise, || {
                 operators::velocity_gradient(&grid, u, &mut s.grad_u);
                 operators::advection(&grid, u, &s.q, &mut s.adv);

@@ -405,6 +405,59 @@ mod tests {
         assert!(f.iter().all(|v| v.abs() < 1e-12), "{:?}", f.iter().fold(0.0f64, |a, v| a.max(v.abs())));
     }
 
+    /// `M + 1` points along `dir` (a unit vector) with spacing `stretch * ds`.
+    fn straight(m: usize, ds: f64, stretch: f64, dir: [f64; 3]) -> Vec<f64> {
+        (0..=m).flat_map(|i| dir.map(|d| 0.1 + d * stretch * ds * i as f64)).collect()
+    }
+
+    #[test]
+    fn uniform_stretch_energy_is_k_over_2_strain_squared_times_length_and_pulls_the_ends_in() {
+        let p = FiberParams { e: 0.5, k: 7.0, beta: 0.0, ds: 0.05 };
+        let (m, strain, dir) = (40, 0.03, [0.6, 0.0, 0.8]);
+        let x = straight(m, p.ds, 1.0 + strain, dir);
+        let mut f = vec![0.0; x.len()];
+        let e = FiberMechanics::new().forces(&x, None, &p, &mut f).unwrap();
+        let length = m as f64 * p.ds;
+        assert!((e.stretching - 0.5 * p.k * strain * strain * length).abs() < 1e-14, "{e:?}");
+        assert!(e.bending.abs() < 1e-20);
+        // tension K ε: the end points are pulled along the fiber, interior points balance
+        for i in 0..3 {
+            assert!((f[i] - p.k * strain * dir[i]).abs() < 1e-12, "{:?}", &f[..3]);
+            assert!((f[3 * m + i] + p.k * strain * dir[i]).abs() < 1e-12);
+        }
+        assert!(f[3..3 * m].iter().all(|v| v.abs() < 1e-11));
+    }
+
+    #[test]
+    fn circular_arc_bending_energy_is_e_over_2_curvature_squared_per_interior_point() {
+        // points on a circle of radius R with chords exactly ds (no stretching): each interior
+        // second difference has length ds²/R, so ℰ_b = (E/2) (M - 1) ds / R² (continuum E L/2R²)
+        let p = FiberParams { e: 0.3, k: 10.0, beta: 0.0, ds: 0.02 };
+        let (m, r) = (60, 0.4);
+        let theta = 2.0 * (p.ds / (2.0 * r)).asin();
+        let x: Vec<f64> = (0..=m).flat_map(|i| {
+            let a = theta * i as f64;
+            [r * a.cos(), r * a.sin(), 0.3]
+        }).collect();
+        let e = FiberMechanics::new().energy(&x, None, &p).unwrap();
+        let expect = 0.5 * p.e * (m - 1) as f64 * p.ds / (r * r);
+        assert!((e.bending - expect).abs() < 1e-12 * expect, "{} vs {expect}", e.bending);
+        assert!(e.stretching.abs() < 1e-25);
+    }
+
+    #[test]
+    fn straight_fiber_in_uniform_q_has_alignment_energy_minus_half_beta_q_tt_length() {
+        let p = FiberParams { e: 0.0, k: 0.0, beta: 0.35, ds: 0.05 };
+        let (m, dir) = (30, [0.0, 0.6, 0.8]);
+        let x = straight(m, p.ds, 1.0, dir);
+        let q6 = [0.2, 0.05, -0.02, 0.3, 0.1, 0.5];
+        let q: Vec<f64> = (0..m).flat_map(|_| q6).collect();
+        let e = FiberMechanics::new().energy(&x, Some(&q), &p).unwrap();
+        let qt = sym_mul(&q6, dir);
+        let qtt = qt[0] * dir[0] + qt[1] * dir[1] + qt[2] * dir[2];
+        assert!((e.alignment + 0.5 * p.beta * qtt * m as f64 * p.ds).abs() < 1e-14, "{e:?}");
+    }
+
     #[test]
     fn results_do_not_depend_on_thread_count() {
         let p = FiberParams { e: 0.1, k: 10.0, beta: 0.3, ds: 1e-3 };

@@ -74,7 +74,9 @@ impl PyStepper {
     /// Keys: dt, domain ("periodic" | "sphere"), kernel, and for a sphere radius,
     /// marker_spacing and marker_inset (in units of h), tikhonov, cache_dir (str or None), nu; for a
     /// suspension sigma_a, D_T, D_R, beta, tangent_field ("vector" | "tensor"); for a fiber
-    /// E, K, ds, r_h.
+    /// E, K, ds, r_h. Optional without a fiber: imposed_tangent, a 3-vector τ whose uniform
+    /// `T = ττ` aligns the suspension in place of a fiber's (the frozen space-filling fiber of
+    /// the linear stability analysis' base state when |τ| = 1).
     #[new]
     #[pyo3(signature = (n, length, config, q0=None, fiber=None, tracers=None, closure=None))]
     fn new(py: Python<'_>, n: usize, length: f64, config: &Bound<'_, PyDict>, q0: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, closure: Option<&Bound<'_, PyBinghamClosure>>) -> PyResult<Self> {
@@ -125,6 +127,13 @@ impl PyStepper {
             Some(_) => Some((FiberParams { e: get(config, "E")?, k: get(config, "K")?, beta: suspension_cfg.as_ref().map_or(0.0, |s| s.0.beta), ds: get(config, "ds")? }, get::<f64>(config, "r_h")?)),
             None => None,
         };
+        let imposed_tangent: Option<[f64; 3]> = match config.get_item("imposed_tangent")? {
+            Some(v) if !v.is_none() => Some(v.extract().map_err(|_| PyValueError::new_err(format!("stepper configuration \"imposed_tangent\": {v} is not allowed; expected three numbers")))?),
+            _ => None,
+        };
+        if imposed_tangent.is_some() && suspension_cfg.is_none() {
+            return Err(PyValueError::new_err("stepper configuration \"imposed_tangent\": it aligns a suspension, and this stepper has none (q0 is None)"));
+        }
         let info = PyDict::new(py);
         let radius = sphere.as_ref().map(|s| s.radius);
         let (stepper, factors) = detached(py, move || -> Result<(Stepper, Vec<(&'static str, FactorInfo)>), BuildError> {
@@ -160,7 +169,11 @@ impl PyStepper {
                         }
                         _ => unreachable!(),
                     };
-                    Some(Suspension::new(&grid, params, Box::new(closure), solver, q).map_err(BuildError::Engine)?)
+                    let mut suspension = Suspension::new(&grid, params, Box::new(closure), solver, q).map_err(BuildError::Engine)?;
+                    if let Some(tau) = imposed_tangent {
+                        suspension.impose_tangent(tau).map_err(BuildError::Engine)?;
+                    }
+                    Some(suspension)
                 }
                 _ => None,
             };

@@ -1,0 +1,83 @@
+"""The XDMF sidecar opened by real ParaView (``pvpython``), with both of its XDMF readers.
+
+Runs where ``pvpython`` is installed (Debian: ``apt-get install python3-paraview``; ``.ci/run``
+installs it); skipped elsewhere, but never when the ``CI`` environment variable is set.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from activefiber import Scene, Simulation, open_run
+
+PROBE = Path(__file__).with_name("paraview_probe.py")
+PVPYTHON = shutil.which("pvpython")
+if PVPYTHON is None and not os.environ.get("CI"):
+    pytest.skip("ParaView is not installed: apt-get install python3-paraview", allow_module_level=True)
+
+SYM = ("xx", "xy", "xz", "yy", "yz", "zz")
+
+
+def tiny_run(tmp_path, fields):
+    d = Scene.builtin("quickstart").to_dict()
+    d["domain"].update(n=16, length=4.0)
+    d["time"].update(steps=4, t_end=0.0)
+    d["fiber"]["relax_steps"] = 10
+    d["tracers"]["count"] = 20
+    d["output"].update(path=str(tmp_path / f"run_{fields}.h5"), every=2, checkpoint_every=4, fields=fields)
+    return Simulation(Scene.from_dict(d, name="quickstart"), cache_dir=tmp_path / "cache").run()
+
+
+def probe(path, reader, cells):
+    assert PVPYTHON, "pvpython not found although CI is set: .ci/run installs python3-paraview"
+    targets = ";".join(",".join(f"{v:.17g}" for v in c) for c in cells)
+    out = subprocess.run([PVPYTHON, "--force-offscreen-rendering", str(PROBE), str(path.with_suffix(".xdmf")),
+                          reader, targets], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    line = next(l for l in out.stdout.splitlines() if l.startswith("PROBE "))
+    return json.loads(line[len("PROBE "):])
+
+
+@pytest.mark.parametrize("fields", ["full", "midplane"])
+def test_legacy_reader_shows_every_array_in_place_with_times_fiber_and_tracers(tmp_path, fields):
+    path = tiny_run(tmp_path, fields)
+    with open_run(path) as run:
+        d = run.scene.domain
+        lo, h = -d.length / 2, d.h
+        # cells with distinct x, y, z indices: a transposed lattice would put other values there
+        index = [(10, 7, 13), (2, 11, 5)]
+        cells = [[lo + (i + 0.5) * h, lo + (j + 0.5) * h, (lo + (k + 0.5) * h) if fields == "full" else 0.0]
+                 for i, j, k in index]
+        seen = probe(path, "legacy", cells)
+        np.testing.assert_allclose(seen["times"], run.times, rtol=0, atol=1e-12)
+        grid = seen["blocks"]["fields"]
+        expected_bounds = [lo, -lo, lo, -lo] + ([lo, -lo] if fields == "full" else [0.0, 0.0])
+        np.testing.assert_allclose(grid["bounds"], expected_bounds, atol=1e-12)
+        assert grid["arrays"] == [f"Q_{c}" for c in SYM] + ["u_x", "u_y", "u_z"]
+        np.testing.assert_allclose(grid["centres"], cells, atol=1e-12)
+        q = run.field("Q" if fields == "full" else "Q_mid")[-1]
+        u = run.field("u" if fields == "full" else "u_mid")[-1]
+        for c, name in enumerate(SYM):
+            want = [q[c][i, j, k] if fields == "full" else q[c][i, j] for i, j, k in index]
+            np.testing.assert_allclose(grid["values"][f"Q_{name}"], want, rtol=0, atol=1e-15)
+        for c, name in enumerate("xyz"):
+            want = [u[c][i, j, k] if fields == "full" else u[c][i, j] for i, j, k in index]
+            np.testing.assert_allclose(grid["values"][f"u_{name}"], want, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(seen["blocks"]["fiber"]["xyz"], run.fiber[-1], atol=1e-12)
+        np.testing.assert_allclose(seen["blocks"]["tracers"]["xyz"], run.tracers[-1], atol=1e-12)
+
+
+def test_xdmf3_reader_opens_the_sidecar_with_its_times_and_mesh(tmp_path):
+    path = tiny_run(tmp_path, "full")
+    with open_run(path) as run:
+        seen = probe(path, "xdmf3", [[0.0, 0.0, 0.0]])
+        np.testing.assert_allclose(seen["times"], run.times, rtol=0, atol=1e-12)
+        lo = -run.scene.domain.length / 2
+        meshes = [b for b in seen["blocks"].values() if b["type"] == "vtkStructuredGrid"]
+        assert meshes and meshes[0]["cells"] == 16**3
+        np.testing.assert_allclose(meshes[0]["bounds"], [lo, -lo] * 3, atol=1e-12)
