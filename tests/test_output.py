@@ -134,3 +134,72 @@ def test_a_reader_polling_a_file_being_written_never_fails(tmp_path):
             proc.kill()
             proc.wait()
     assert reads > 50 and not errors, (reads, errors[:3])
+
+
+def test_run_file_has_named_dimensions_for_netcdf_tools_and_converts_to_xarray(tmp_path):
+    xr = pytest.importorskip("xarray")  # in the test extra: never skipped under the README command
+    pytest.importorskip("h5netcdf")
+    from activefiber import Scene, Simulation, open_run
+
+    d = Scene.builtin("periodic-suspension").to_dict()
+    d["domain"]["n"] = 16
+    d["time"].update(steps=4, t_end=0.0)
+    d["output"].update(path=str(tmp_path / "run.h5"), every=2, checkpoint_every=4, fields="full")
+    path = Simulation(Scene.from_dict(d), cache_dir=False).run()
+    with xr.open_dataset(path, engine="h5netcdf", group="fields", cache=False) as fields:
+        assert fields["Q"].dims == ("time", "sym", "x", "y", "z") and fields["u"].dims[:2] == ("time", "component")
+    h = 2 * np.pi / 16
+    with xr.open_dataset(path, engine="h5netcdf", cache=False) as root:
+        np.testing.assert_allclose(root["x"], -np.pi + (np.arange(16) + 0.5) * h)
+        assert list(root["sym"].values) == ["xx", "xy", "xz", "yy", "yz", "zz"]
+    with open_run(path) as run:
+        ds = run.to_xarray()
+        np.testing.assert_array_equal(ds["time"], run.times)
+        np.testing.assert_array_equal(ds["Q"].sel(sym="xy").isel(time=-1), run.field("Q")[-1, 1])
+        np.testing.assert_array_equal(ds["order_mean"], run.diagnostic("order_mean"))
+        assert float(ds["x"][3]) == pytest.approx(-np.pi + 3.5 * h)
+        assert "fiber" not in ds and ds.attrs["format_version"] == 2
+
+
+def _as_format_1(path):
+    """Rewrite a run file in the layout of format 1: frame times in /frames/time, no coordinates."""
+    import h5py
+
+    with h5py.File(path, "r+", libver="latest") as f:
+        times = f["time"][...]
+        for name in ("time", "x", "y", "z", "component", "sym", "point", "tracer"):
+            if name in f:
+                del f[name]
+        f.create_dataset("frames/time", data=times, maxshape=(None,), chunks=(256,))
+        f.attrs["format_version"] = 1
+
+
+def test_format_1_run_files_are_read_and_resumed_in_their_layout(tmp_path):
+    from activefiber import Scene, Simulation
+
+    d = Scene.builtin("periodic-suspension").to_dict()
+    d["domain"]["n"] = 16
+    d["time"].update(steps=8, t_end=0.0)
+    d["output"].update(path=str(tmp_path / "old.h5"), every=2, checkpoint_every=4, fields="none")
+    scene = Scene.from_dict(d)
+    Simulation(scene, cache_dir=False).run(until=5)  # stops as an interrupted run would
+    _as_format_1(tmp_path / "old.h5")
+    with open_run(tmp_path / "old.h5") as run:
+        assert run.format_version == 1
+        np.testing.assert_allclose(run.times, scene.time.dt * np.array([0, 2, 4]))
+    Simulation(scene, resume=True, cache_dir=False).run()
+    with open_run(tmp_path / "old.h5") as run:
+        assert run.format_version == 1
+        np.testing.assert_array_equal(run.steps, [0, 2, 4, 6, 8])
+        np.testing.assert_allclose(run.times, scene.time.dt * run.steps)
+
+
+def test_a_file_of_a_newer_format_is_refused_with_a_message(tmp_path):
+    import h5py
+
+    w = RunWriter(tmp_path / "new.h5", {"state": {}}, "x = 1", "0.0")
+    w.close()
+    with h5py.File(tmp_path / "new.h5", "r+") as f:
+        f.attrs["format_version"] = 99
+    with pytest.raises(ValueError, match="newer activefiber"):
+        open_run(tmp_path / "new.h5")

@@ -1,5 +1,6 @@
 """The simulator end to end: built-in scenes, linear growth, relaxation, resume, crashes."""
 
+import io
 import os
 import signal
 import subprocess
@@ -221,7 +222,7 @@ def test_version_and_scene_are_stored(tmp_path):
     with open_run(path) as run:
         assert run.code_version == activefiber.__version__
         assert run.scene == scene
-        assert run.format_version == 1
+        assert run.format_version == 2
     assert os.path.getsize(path) > 0
 
 
@@ -355,3 +356,28 @@ def test_translational_diffusion_decays_a_mode_by_the_implicit_multiplier(tmp_pa
     sim.close()
     k2 = 4 * np.sin(h / 2) ** 2 / h**2
     assert ratio == pytest.approx((1 + dt * D_T * k2) ** -steps, rel=1e-12)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.mark.parametrize("stream_type", [io.StringIO, _Terminal])
+def test_progress_shows_steps_time_and_stretch_as_a_bar_on_a_terminal_and_lines_elsewhere(tmp_path, stream_type):
+    from activefiber.simulation import Progress
+
+    scene = tiny("quickstart", tmp_path, steps=6)
+    sim = Simulation(scene, cache_dir=tmp_path / "cache", progress=True)
+    stream = stream_type()
+    for h in sim.handlers:
+        if isinstance(h, Progress):
+            h.stream = stream
+    sim.run()
+    text = stream.getvalue()
+    assert "max stretch" in text and "6/6" in text
+    if stream_type is _Terminal:
+        assert "\r" in text and "step/s" in text  # tqdm redraws one line
+    else:
+        lines = text.strip().splitlines()
+        assert [line.split()[1] for line in lines] == ["2/6", "4/6", "6/6"]  # one line per frame

@@ -178,3 +178,26 @@ def test_anchored_q_relaxes_to_the_harmonic_extension_of_the_boundary_value(nu, 
         exact = a * d + b * (x[..., i] * x[..., j] - r2 * d / 3 + d / 3)
         err = np.abs(q[c] - exact)[inner].max()
         assert err < 0.06 * abs(b), (nu, (i, j), err)
+
+
+def test_isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exterior_holds(tmp_path):
+    """The active stress acts only inside the sphere (σ_a ∇·(χQ), χ the ball's indicator): with
+    Q = I/3 inside, χQ/3 has a pure-gradient divergence, which the pressure absorbs exactly on the
+    MAC grid, so the first step's flow is zero, although the exterior holds the anisotropic
+    anchoring ν nn + (1 - ν)/2 (I - nn) extended radially (whose divergence is not a gradient)."""
+    from activefiber import Scene, Simulation
+
+    scene = Scene.from_dict({
+        "domain": {"kind": "sphere", "n": 16, "length": 4.0},
+        "suspension": {"sigma_a": -1.0, "nu": 0.1, "perturbation": 0.0},
+        "fiber": {"enabled": False},
+        "time": {"dt": 0.01, "steps": 1},
+        "output": {"path": str(tmp_path / "inert.h5"), "every": 1, "fields": "none"},
+    })
+    sim = Simulation(scene, cache_dir=tmp_path / "cache").build()
+    q = sim.stepper.q()
+    outside = ~sim.inside
+    assert np.abs(q[0][outside] - 1 / 3).max() > 0.1  # the exterior is anisotropic
+    sim.stepper.run(1)
+    assert np.abs(sim.stepper.velocity()).max() < 1e-13
+    sim.close()

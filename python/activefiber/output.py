@@ -1,10 +1,12 @@
 """The run file: one HDF5 file per run, written frame by frame, readable after any crash.
 
-Layout (format version 1, documented in ``docs/output.md``)::
+Layout (format version 2, documented in ``docs/output.md``)::
 
     /                      attrs: format, format_version, code_version, scene (TOML text)
+    /time (F,)             simulated time of each frame (format 1: /frames/time)
+    /x, /y, /z, /component, /sym, /point, /tracer
+                           coordinates of the other dimensions (HDF5 dimension scales)
     /frames/step (F,)      step index of each frame; written last in a frame (fill value -1)
-    /frames/time (F,)
     /fiber/X (F, M+1, 3)   when the scene has a fiber
     /tracers/X (F, T, 3)   when the scene has tracers
     /fields/<name>         (F, ...) full fields or mid-plane (z = 0) cross sections
@@ -29,16 +31,22 @@ import h5py
 import numpy as np
 
 FORMAT = "activefiber-run"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 #: The groups holding one row per frame.
 SERIES_GROUPS = ("frames", "fiber", "tracers", "fields", "diagnostics", "timings")
 
 
+def time_name(f: h5py.File) -> str:
+    """The frame times' dataset: ``/time`` (format 2), ``/frames/time`` (format 1)."""
+    return "time" if "time" in f else "frames/time"
+
+
 def series_names(f: h5py.File) -> list[str]:
     """Every per-frame dataset of a run file; the checkpoint group is never opened."""
-    return [f"{group}/{name}" for group in SERIES_GROUPS if group in f for name in f[group]]
+    root = ["time"] if "time" in f else []
+    return root + [f"{group}/{name}" for group in SERIES_GROUPS if group in f for name in f[group]]
 
 
 class OutputExistsError(FileExistsError):
@@ -70,7 +78,10 @@ class RunWriter:
         The HDF5 file.
     layout : dict
         ``{"fiber": M+1 or 0, "tracers": T or 0, "fields": {name: shape}, "diagnostics": [names],
-        "timings": [names], "state": {name: (shape, dtype)}}``: what every frame and checkpoint holds.
+        "timings": [names], "state": {name: (shape, dtype)}}``: what every frame and checkpoint
+        holds; optionally ``"coords": {dimension: values}`` and ``"dims": {dataset: (dimension,
+        ...)}`` naming each per-frame dataset's axes after the first (``time``), attached as HDF5
+        dimension scales so that netCDF tools and xarray see named dimensions.
     scene_toml : str
         The scene, stored verbatim.
     code_version : str
@@ -81,9 +92,11 @@ class RunWriter:
     def __init__(self, path, layout, scene_toml: str, code_version: str, resume: bool = False):
         self.path = Path(path)
         self.layout = layout
+        self.time_name = "time"
         if resume:
             self.f = _open_for_append(self.path)
             self._check_compatible(scene_toml)
+            self.time_name = time_name(self.f)  # a format-1 file keeps its layout
             self.checkpoint = self._latest_checkpoint()
             if self.checkpoint is None:
                 self.f.close()
@@ -110,7 +123,7 @@ class RunWriter:
         f, lay = self.f, self.layout
         f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, code_version=code_version, scene=scene_toml)
         self._series("frames/step", (), "i8", fill=-1)
-        self._series("frames/time", ())
+        self._series("time", ())
         if lay.get("fiber"):
             self._series("fiber/X", (lay["fiber"], 3))
         if lay.get("tracers"):
@@ -123,6 +136,7 @@ class RunWriter:
             self._series(f"diagnostics/{name}", ())
         for name in lay.get("timings", []):
             self._series(f"timings/{name}", ())
+        self._attach_dimensions()
         ck = f.create_group("checkpoint")
         for slot in ("slot0", "slot1"):
             g = ck.create_group(slot)
@@ -133,6 +147,26 @@ class RunWriter:
                 g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype))
         ck.create_dataset("meta", data=np.zeros((2, 4)))
         f.flush()
+
+    def _attach_dimensions(self):
+        """HDF5 dimension scales (before SWMR mode: attaching writes attributes): ``time`` on the
+        first axis of every per-frame dataset, the layout's coordinates on the others."""
+        f, lay = self.f, self.layout
+        time = f["time"]
+        time.make_scale("time")
+        scales = {}
+        for dim, values in lay.get("coords", {}).items():
+            values = np.asarray(values)
+            data = values.astype(h5py.string_dtype()) if values.dtype.kind in "US" else values
+            scales[dim] = f.create_dataset(dim, data=data)
+            scales[dim].make_scale(dim)
+        for name in series_names(f):
+            if name == "time":
+                continue
+            ds = f[name]
+            ds.dims[0].attach_scale(time)
+            for axis, dim in enumerate(lay.get("dims", {}).get(name, ()), start=1):
+                ds.dims[axis].attach_scale(scales[dim])
 
     def _check_compatible(self, scene_toml):
         if self.f.attrs.get("format") != FORMAT:
@@ -145,6 +179,11 @@ class RunWriter:
     def frames(self) -> int:
         return int(self.f["frames/step"].shape[0])
 
+    @property
+    def times(self) -> np.ndarray:
+        """Times of the frames written so far."""
+        return self.f[self.time_name][...]
+
     def _append(self, name, value):
         ds = self.f[name]
         i = ds.shape[0]
@@ -156,7 +195,7 @@ class RunWriter:
         ``frames/step`` is written last so a partly written frame is never counted."""
         for name, value in data.items():
             self._append(name, value)
-        self._append("frames/time", time)
+        self._append(self.time_name, time)
         self._append("frames/step", step)
         self.f.flush()
 
@@ -211,6 +250,10 @@ class Run:
             self.f.close()
             raise ValueError(f"{self.path}: not an activefiber run file")
         self.format_version = int(self.f.attrs["format_version"])
+        if self.format_version > FORMAT_VERSION:
+            self.f.close()
+            raise ValueError(f"{self.path}: written in run-file format {self.format_version} by a newer activefiber; "
+                             f"this version reads formats 1 to {FORMAT_VERSION}: upgrade activefiber")
         steps = self.f["frames/step"][...]
         complete = np.flatnonzero(steps >= 0)
         self.frames = int(complete[-1] + 1) if complete.size else 0
@@ -218,7 +261,7 @@ class Run:
         for name in series_names(self.f):
             self.frames = min(self.frames, self.f[name].shape[0])
         self.steps = steps[: self.frames]
-        self.times = self.f["frames/time"][: self.frames]
+        self.times = self.f[time_name(self.f)][: self.frames]
 
     @property
     def scene(self):
@@ -252,6 +295,45 @@ class Run:
 
     def names(self, group):
         return sorted(self.f[group]) if group in self.f else []
+
+    def to_xarray(self, fields: bool = True):
+        """The run as an ``xarray.Dataset`` on its coordinates (needs ``pip install
+        "activefiber[xarray]"``).
+
+        Variables: ``step``; ``fiber`` (time, point, component) and ``tracers`` (time, tracer,
+        component) when present; the stored fields ``Q``/``u`` (time, sym or component, x, y, z)
+        or ``Q_mid``/``u_mid`` (time, sym or component, x, y) unless ``fields=False``; every
+        diagnostic under its name and every timing as ``seconds_<phase>``. Coordinates: ``time``,
+        cell-centre ``x``, ``y``, ``z`` [R], ``component`` ("x", "y", "z"), ``sym`` ("xx" …
+        "zz"). Arrays are read into memory; the attributes carry the scene (TOML), the code
+        version and the format version.
+        """
+        try:
+            import xarray as xr
+        except ModuleNotFoundError:
+            raise ModuleNotFoundError('Run.to_xarray needs xarray: pip install "activefiber[xarray]"') from None
+        d = self.scene.domain
+        centres = -d.length / 2 + (np.arange(d.n) + 0.5) * d.h
+        coords = {"time": self.times, "component": ["x", "y", "z"], "x": centres, "y": centres, "z": centres,
+                  "sym": ["xx", "xy", "xz", "yy", "yz", "zz"]}
+        data = {"step": (("time",), self.steps)}
+        if self.fiber is not None:
+            data["fiber"] = (("time", "point", "component"), self.fiber)
+        if self.tracers is not None:
+            data["tracers"] = (("time", "tracer", "component"), self.tracers)
+        if fields:
+            for name in self.names("fields"):
+                first = "sym" if name.startswith("Q") else "component"
+                space = ("x", "y", "z") if self.f[f"fields/{name}"].ndim == 5 else ("x", "y")
+                data[name] = (("time", first) + space, self.field(name))
+        for name in self.names("diagnostics"):
+            data[name] = (("time",), self.diagnostic(name))
+        for name in self.names("timings"):
+            data[f"seconds_{name}"] = (("time",), self.timing(name))
+        used = {dim for dims, _ in data.values() for dim in dims}
+        attrs = {"scene": self.f.attrs["scene"], "code_version": self.code_version,
+                 "format_version": self.format_version}
+        return xr.Dataset(data, coords={k: v for k, v in coords.items() if k in used}, attrs=attrs)
 
     def close(self):
         self.f.close()

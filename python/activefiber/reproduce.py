@@ -132,9 +132,9 @@ def run_all(directory, jobs: int = 2, names=None, overwrite=(), tiny: bool = Fal
             stream=sys.stderr) -> dict[str, int]:
     """Run or resume every unfinished run of ``names`` (default all), ``jobs`` at a time.
 
-    Each run is ``python -m activefiber run SCENE -o DIR/NAME.h5 -q --threads T`` with
-    ``T = max(1, cores // jobs)``, resumed when a partial file exists; its output goes to
-    ``DIR/logs/NAME.log``. Returns each started run's exit code.
+    Each run is ``python -m activefiber run SCENE -o DIR/NAME.h5 --threads T`` with
+    ``T = max(1, cores // jobs)``, resumed when a partial file exists; its output (a progress
+    line per frame) goes to ``DIR/logs/NAME.log``. Returns each started run's exit code.
     """
     directory = Path(directory)
     scenes = write_scenes(directory, tiny)
@@ -154,17 +154,20 @@ def run_all(directory, jobs: int = 2, names=None, overwrite=(), tiny: bool = Fal
             spec, mode = todo.pop(0)
             log = open(directory / "logs" / f"{spec.name}.log", "a")
             cmd = [sys.executable, "-m", "activefiber", "run", str(scenes[spec.name]), "-o",
-                   str(directory / f"{spec.name}.h5"), "-q", "--threads", str(threads), mode]
-            stream.write(f"{spec.name}: started ({mode[2:]}, {threads} thread(s))\n")
+                   str(directory / f"{spec.name}.h5"), "--threads", str(threads), mode]
+            stream.write(f"{spec.name}: started ({mode[2:]}, {threads} thread(s), load average "
+                         f"{os.getloadavg()[0]:.1f})\n")
             running.append((spec, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.time(), log))
         time.sleep(2)
+        stream.flush()
         for item in list(running):
             spec, proc, t0, log = item
             if proc.poll() is not None:
                 log.close()
                 running.remove(item)
                 codes[spec.name] = proc.returncode
-                stream.write(f"{spec.name}: exit {proc.returncode} after {time.time() - t0:.0f} s\n")
+                stream.write(f"{spec.name}: exit {proc.returncode} after {time.time() - t0:.0f} s (load average "
+                             f"{os.getloadavg()[0]:.1f})\n")
     return codes
 
 

@@ -127,31 +127,48 @@ class Checkpointer(Handler):
 
 @dataclass
 class Progress(Handler):
-    """A progress bar on a terminal, one log line per call otherwise."""
+    """Progress every ``every`` steps: a live ``tqdm`` bar on a terminal (steps, rate, time
+    left, the current t and the fiber's largest stretch), one plain line per call otherwise
+    (a log file, a pipe)."""
 
     stream: object = field(default=sys.stderr)
     _t0: float = field(default=0.0)
     _s0: int = field(default=0)
+    _bar: object = field(default=None)
+
+    def _status(self, sim) -> dict:
+        out = {"t": f"{sim.time:.4g}"}
+        if sim.last_diagnostics.get("stretch_max") is not None:
+            out["max stretch"] = f"{sim.last_diagnostics['stretch_max']:.4f}"
+        return out
 
     def __call__(self, sim):
+        if getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            if self._bar is None:
+                self._bar = tqdm(total=sim.total_steps, initial=sim.step, unit="step", file=self.stream,
+                                 dynamic_ncols=True, smoothing=0.1)
+            self._bar.update(sim.step - self._bar.n)
+            self._bar.set_postfix(self._status(sim), refresh=True)
+            if sim.step >= sim.total_steps:
+                self.close()
+            return
         now = _time.perf_counter()
         if not self._t0:
             self._t0, self._s0 = now, sim.step
             return
-        done = sim.step - self._s0
-        rate = done / max(now - self._t0, 1e-9)
+        rate = (sim.step - self._s0) / max(now - self._t0, 1e-9)
         left = (sim.total_steps - sim.step) / rate if rate > 0 else math.inf
-        frac = sim.step / sim.total_steps
-        text = (f"step {sim.step}/{sim.total_steps}  t = {sim.time:.4g}  {rate:.3g} steps/s  "
-                f"remaining {_fmt_seconds(left)}")
-        if getattr(self.stream, "isatty", lambda: False)():
-            bar = "#" * int(30 * frac)
-            self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {text}   ")
-            if sim.step == sim.total_steps:
-                self.stream.write("\n")
-        else:
-            self.stream.write(text + "\n")
+        status = "  ".join(f"{k} = {v}" for k, v in self._status(sim).items())
+        self.stream.write(f"step {sim.step}/{sim.total_steps}  {status}  {rate:.3g} steps/s  "
+                          f"remaining {_fmt_seconds(left)}\n")
         self.stream.flush()
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 def _fmt_seconds(s: float) -> str:
@@ -222,6 +239,7 @@ class Simulation:
             self.handlers.append(Progress(out.every))
         self.stepper = None
         self.writer = None
+        self.last_diagnostics: dict = {}
         self.r_h = None
         self._last_wall = None
 
@@ -289,10 +307,26 @@ class Simulation:
             state["tracers"] = (tracers.shape, "f8")
         from .xdmf import node_coordinates
 
-        geometry = {} if kind == "none" else dict([node_coordinates(self.scene.domain, kind)])
+        d = self.scene.domain
+        geometry = {} if kind == "none" else dict([node_coordinates(d, kind)])
+        centres = -d.length / 2 + (np.arange(n) + 0.5) * d.h
+        coords = {"component": ["x", "y", "z"]}
+        dims = {}
+        if fields:
+            coords |= {"x": centres, "y": centres, "sym": ["xx", "xy", "xz", "yy", "yz", "zz"]}
+            space = ("x", "y", "z") if kind == "full" else ("x", "y")
+            if kind == "full":
+                coords["z"] = centres
+            dims |= {f"fields/{name}": (("sym",) if name.startswith("Q") else ("component",)) + space for name in fields}
+        if fiber is not None:
+            coords["point"] = np.arange(fiber.shape[0])
+            dims["fiber/X"] = ("point", "component")
+        if tracers is not None:
+            coords["tracer"] = np.arange(tracers.shape[0])
+            dims["tracers/X"] = ("tracer", "component")
         return {"fiber": 0 if fiber is None else fiber.shape[0], "tracers": 0 if tracers is None else tracers.shape[0],
                 "fields": fields, "diagnostics": diags, "timings": list(PHASES), "state": state,
-                "geometry": geometry}
+                "geometry": geometry, "coords": coords, "dims": dims}
 
     def build(self) -> "Simulation":
         """Initial state, stepper (sphere matrices formed or loaded) and run file."""
@@ -372,6 +406,7 @@ class Simulation:
         self._last_wall, self._last_step = now, self.step
         if q is not None:
             diag["order_mean"], diag["order_max"] = suspension_order(q, self.inside)
+        self.last_diagnostics = diag
         for name in self.writer.layout["diagnostics"]:
             data[f"diagnostics/{name}"] = float(diag.get(name, math.nan))
         for name in PHASES:
@@ -384,7 +419,7 @@ class Simulation:
         from .xdmf import write_xdmf
 
         lay = self.writer.layout
-        write_xdmf(self.path, self.scene, self.writer.f["frames/time"][...], lay["fiber"], lay["tracers"],
+        write_xdmf(self.path, self.scene, self.writer.times, lay["fiber"], lay["tracers"],
                    nodes="geometry" in self.writer.f)
 
     def write_checkpoint(self):
@@ -420,6 +455,9 @@ class Simulation:
         return self.path
 
     def close(self):
+        for h in self.handlers:
+            if isinstance(h, Progress):
+                h.close()
         if self.writer is not None and self.writer.f.id.valid:
             self.write_xdmf()
             self.writer.close()
