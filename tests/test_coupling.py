@@ -104,3 +104,30 @@ def test_coaligned_state_perturbed_across_the_fiber_grows_at_the_linear_stabilit
     assert abs(np.log(abs(expected))) > 0.3  # the mode decays by a quarter or more
     # linear to O(eps); the closure table's error is about 1e-11
     assert abs(measured / expected - 1) < 1e-7, (measured, expected, sigma)
+
+
+def test_one_step_moves_a_passive_fiber_by_its_immersed_boundary_mobility_times_its_force():
+    """Passive fluid, no suspension: ``X¹ = X⁰ + Δt S*[L⁻¹ S[F(X⁰)]](X⁰)`` (the fiber's force on
+    the fluid, and its velocity, both with coefficient one), composed here from the public
+    pieces: ``fiber.forces``, face spreading, the periodic Stokes solve and interpolation."""
+    from activefiber import fiber as fib
+    from activefiber.grid import PeriodicGrid
+    from activefiber.ib import Spreader, hydrodynamic_radius
+
+    n, length, dt = 16, 2.0, 0.01
+    grid = PeriodicGrid(n, length)
+    ds = 0.5 * grid.h
+    s = np.arange(41) * ds
+    x0 = np.ascontiguousarray(np.stack([0.35 * np.cos(s / 0.35), 0.35 * np.sin(s / 0.35), 0.2 * s], axis=1) * 1.03)
+    params = fib.FiberParams(E=1e-2, K=1.0, beta=0.0, ds=ds)
+    cfg = {"dt": dt, "domain": "periodic", "kernel": "bkp6", "E": params.E, "K": params.K, "ds": ds,
+           "r_h": hydrodynamic_radius("bkp6", grid)}
+    st = _engine.Stepper(n, length, cfg, None, x0, None, None)
+    st.run(1)
+    force = fib.forces(x0, params)
+    faces = Spreader(grid, "faces", "bkp6", x0)
+    u, _ = grid.solve_stokes(faces.spread(force))
+    expect = x0 + dt * faces.interpolate(u)
+    moved = np.abs(expect - x0).max()
+    assert moved > 1e-4  # the bent, stretched fiber does move
+    np.testing.assert_allclose(st.fiber(), expect, rtol=0, atol=1e-12 * moved)
