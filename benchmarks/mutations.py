@@ -177,9 +177,19 @@ class Scratch:
                         PYTHONDONTWRITEBYTECODE="1")
 
     def sync(self):
-        self.src.mkdir(parents=True, exist_ok=True)
-        ignore = shutil.ignore_patterns("target", ".venv", ".git", "__pycache__", "*.so", "*.h5")
-        shutil.copytree(REPO, self.src, ignore=ignore, dirs_exist_ok=True)
+        """Copy the work tree's files whose content differs (with a fresh modification time:
+        Cargo decides what to rebuild by modification times, and a copy that kept the work
+        tree's older time would leave a mutated build in place)."""
+        skip = {"target", ".venv", ".git", "__pycache__"}
+        for path in REPO.rglob("*"):
+            rel = path.relative_to(REPO)
+            if path.is_dir() or skip & set(rel.parts) or path.suffix in (".so", ".h5"):
+                continue
+            dst = self.src / rel
+            data = path.read_bytes()
+            if not dst.exists() or dst.read_bytes() != data:
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                dst.write_bytes(data)
 
     def cargo_test(self):
         return sh(["cargo", "test", "--workspace", "--quiet"], self.src, self.env, 3600)
@@ -200,15 +210,20 @@ class Scratch:
                   self.src, self.env, 3600)
 
 
-def apply(src: Path, mut: Mutation) -> str:
-    path = src / mut.path
-    text = original = path.read_text()
+def mutated(src: Path, mut: Mutation) -> tuple[str, str]:
+    """(original, mutated) text of the mutation's file; exits if an edit no longer matches."""
+    text = original = (src / mut.path).read_text()
     for old, new in mut.edits:
         count = text.count(old)
         if count != 1:
             raise SystemExit(f"{mut.id}: {mut.path} holds {count} copies of {old!r}; the list is out of date")
         text = text.replace(old, new)
-    path.write_text(text)
+    return original, text
+
+
+def apply(src: Path, mut: Mutation) -> str:
+    original, text = mutated(src, mut)
+    (src / mut.path).write_text(text)
     return original
 
 
@@ -244,11 +259,10 @@ def main(argv=None):
         for mu in chosen:
             print(f"{mu.id:4s} {mu.term}  ({mu.path})")
         return 0
+    for mu in chosen:  # every edit must match the current source before anything runs
+        mutated(REPO, mu)
     scratch = Scratch(args.scratch)
     scratch.sync()
-    for mu in chosen:  # every edit must match the current source before anything runs
-        apply(scratch.src, mu)
-        scratch.sync()
     t0 = time.perf_counter()
     for stage in (scratch.cargo_test, scratch.build_extension, scratch.pytest):
         code, out, secs = stage()

@@ -203,3 +203,21 @@ def test_a_file_of_a_newer_format_is_refused_with_a_message(tmp_path):
         f.attrs["format_version"] = 99
     with pytest.raises(ValueError, match="newer activefiber"):
         open_run(tmp_path / "new.h5")
+
+
+def test_resume_follows_the_scene_content_not_its_name_and_names_the_fields_that_differ(tmp_path):
+    from activefiber import Scene, Simulation
+
+    d = Scene.builtin("periodic-suspension").to_dict()
+    d["domain"]["n"] = 16
+    d["time"].update(steps=8, t_end=0.0)
+    d["output"].update(path=str(tmp_path / "run.h5"), every=2, checkpoint_every=4, fields="none")
+    Simulation(Scene.from_dict(d, name="original"), cache_dir=False).run(until=5)
+    renamed = dict(d, output=dict(d["output"], path="elsewhere.h5"))
+    Simulation(Scene.from_dict(renamed, name="copy-of-original"), output=tmp_path / "run.h5", resume=True,
+               cache_dir=False).run()
+    with open_run(tmp_path / "run.h5") as run:
+        assert run.steps[-1] == 8
+    changed = dict(d, suspension=dict(d["suspension"], D_R=0.002))
+    with pytest.raises(ValueError, match=r"suspension\.D_R: stored 0\.001, now 0\.002"):
+        Simulation(Scene.from_dict(changed), resume=True, cache_dir=False).build()

@@ -80,3 +80,31 @@ def test_unknown_builtin_lists_the_available_ones():
 def test_t_end_sets_the_step_count():
     s = Scene.from_dict({"time": {"dt": 0.01, "t_end": 1.0}, "fiber": {"enabled": False}})
     assert s.time.total_steps() == 100
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"domain": {"n": 0}}, "domain.n"),
+    ({"domain": {"length": 1e308}, "time": {"t_end": 1e308}}, "time.t_end"),
+    ({"time": {"steps": 10**12}}, "time.steps"),
+    ({"output": {"path": ""}}, "output.path"),
+    ({"output": {"path": "."}}, "output.path"),
+])
+def test_impossible_values_get_one_scene_error_naming_the_field(data, field):
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict(data)
+    assert [p[0] for p in err.value.problems] == [field]
+
+
+def test_a_wrong_typed_field_is_reported_once_not_echoed_by_checks_that_depend_on_it():
+    # with n of the wrong type, the dt limit (which needs h = length / n) is not checked on the default n
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({"domain": {"n": "64", "length": 2.0}, "time": {"dt": 0.5}})
+    assert [p[0] for p in err.value.problems] == ["domain.n"]
+
+
+def test_binary_and_deeply_nested_files_are_scene_errors(tmp_path):
+    (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
+    (tmp_path / "deep.toml").write_text("a = " + "[" * 100000 + "]" * 100000)
+    for name in ("binary.toml", "deep.toml"):
+        with pytest.raises(SceneError):
+            Scene.load(tmp_path / name)

@@ -381,3 +381,21 @@ def test_progress_shows_steps_time_and_stretch_as_a_bar_on_a_terminal_and_lines_
     else:
         lines = text.strip().splitlines()
         assert [line.split()[1] for line in lines] == ["2/6", "4/6", "6/6"]  # one line per frame
+
+
+def test_cli_reports_expected_failures_in_one_line_and_exit_code_2(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "activefiber", "run", "periodic-suspension", *args],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=120)
+
+    (tmp_path / "junk.h5").write_text("not a run")
+    (tmp_path / "folder.h5").mkdir()
+    for args, words in ((["-o", "junk.h5", "--resume"], "not an activefiber run file"),
+                        (["-o", "folder.h5", "--overwrite"], "Is a directory")):
+        out = run(*args)
+        assert out.returncode == 2 and words in out.stderr and "Traceback" not in out.stderr, out.stderr
+    assert "Traceback" in run("-o", "junk.h5", "--resume", "--debug").stderr
+
+
+def test_the_default_scene_is_valid():
+    assert Scene().validate().time.dt <= Scene().fiber_dt_limit()

@@ -100,6 +100,13 @@ def _cmd_run(args) -> int:
     except (SceneError, OutputExistsError, FileNotFoundError) as e:
         print(f"activefiber: {e}", file=sys.stderr)
         return 2
+    except (ValueError, OSError, MemoryError) as e:
+        # expected failures: a run file of another scene, without checkpoint, not a run file, an
+        # output path that cannot be written, matrices larger than the machine's memory
+        if args.debug:
+            raise
+        print(f"activefiber: {e or type(e).__name__}\n(--debug shows the traceback)", file=sys.stderr)
+        return 2
     except NumericalError as e:
         print(f"activefiber: the run stopped: {e}\nEvery frame before it is kept in {sim.path}.", file=sys.stderr)
         return 3
@@ -179,6 +186,7 @@ def _build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--overwrite", action="store_true", help="replace an existing run file")
     run.add_argument("--threads", type=int, default=0, help="worker threads (default: all cores)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    run.add_argument("--debug", action="store_true", help="show the traceback of an expected failure")
     run.set_defaults(func=_cmd_run)
     demo = sub.add_parser("demo", help="a short demonstration of the grid solvers")
     demo.add_argument("--sizes", type=int, nargs="+", default=[16, 32, 64])

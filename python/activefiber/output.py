@@ -49,6 +49,29 @@ def series_names(f: h5py.File) -> list[str]:
     return root + [f"{group}/{name}" for group in SERIES_GROUPS if group in f for name in f[group]]
 
 
+def scene_differences(stored: str, current: str) -> list[str]:
+    """The fields in which two scenes (TOML text) differ, as ``"section.field: stored A, now B"``.
+
+    A scene's identity is its content: the scene's ``name`` (a file's stem) and ``output.path``
+    (where the file is) do not count, so a copied or renamed scene file resumes the same run.
+    """
+    from .errors import SceneError
+    from .scene import Scene
+
+    try:
+        a, b = Scene.from_toml(stored).to_dict(), Scene.from_toml(current).to_dict()
+    except SceneError:
+        return [] if stored == current else ["the stored scene is not readable"]
+    out = []
+    for section in a.keys() - {"name"}:
+        for key in a[section]:
+            if (section, key) == ("output", "path"):
+                continue
+            if a[section][key] != b[section][key]:
+                out.append(f"{section}.{key}: stored {a[section][key]!r}, now {b[section][key]!r}")
+    return sorted(out)
+
+
 class OutputExistsError(FileExistsError):
     """The output file exists and neither resume nor overwrite was asked for."""
 
@@ -56,6 +79,8 @@ class OutputExistsError(FileExistsError):
 def _open_for_append(path: Path) -> h5py.File:
     """Open an existing run file for writing; a file left by a killed SWMR writer is first
     rewritten from a SWMR read (HDF5 refuses to reopen it for writing otherwise)."""
+    if not h5py.is_hdf5(path):
+        raise ValueError(f"{path}: not an activefiber run file (not even HDF5)")
     try:
         return h5py.File(path, "r+", libver="latest")
     except OSError:
@@ -171,8 +196,10 @@ class RunWriter:
     def _check_compatible(self, scene_toml):
         if self.f.attrs.get("format") != FORMAT:
             raise ValueError(f"{self.path}: not an activefiber run file")
-        if self.f.attrs.get("scene") != scene_toml:
-            raise ValueError(f"{self.path}: was written for a different scene; use --overwrite to start over")
+        differ = scene_differences(self.f.attrs.get("scene", ""), scene_toml)
+        if differ:
+            raise ValueError(f"{self.path}: was written for a different scene ({'; '.join(differ)}); "
+                             "use --overwrite to start over")
 
     # ---- frames -----------------------------------------------------------------------------
     @property
@@ -245,6 +272,8 @@ class Run:
 
     def __init__(self, path):
         self.path = Path(path)
+        if not h5py.is_hdf5(self.path):
+            raise ValueError(f"{self.path}: not an activefiber run file (not even HDF5)")
         self.f = h5py.File(self.path, "r", libver="latest", swmr=True)
         if self.f.attrs.get("format") != FORMAT:
             self.f.close()

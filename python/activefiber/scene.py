@@ -30,6 +30,9 @@ from .errors import SceneError
 # constant as activefiber_fiber::BKP6_STRETCH); beyond n = 64 check a short run first.
 STRETCH_LIMIT = 50.0
 BEND_LIMIT = 70.0
+#: The most steps a run may take (t_end / dt): beyond it the step count is no longer exact in the
+#: run file's float64 times, and no run on one machine gets there.
+MAX_STEPS = 10**9
 
 
 def _spec(default, doc, check=None, choices=None):
@@ -139,13 +142,13 @@ class Tracers:
 class Time:
     """Time stepping (first-order IMEX).
 
-    dt                 time step, > 0; refused beyond the explicit fiber limit unless allowed
+    dt                 time step, > 0 (default 0.005, the paper scenes' value); refused beyond the explicit fiber limit unless allowed
     steps              number of steps, integer >= 1; ignored when t_end > 0
     t_end              final time (0: use steps), >= 0
     allow_unstable_dt  run with a dt beyond the fiber stability limit
     """
 
-    dt: float = _spec(0.01, "> 0", _positive)
+    dt: float = _spec(0.005, "> 0", _positive)
     steps: int = _spec(100, "integer >= 1", lambda v: v >= 1)
     t_end: float = _spec(0.0, ">= 0 (0: use steps)", _nonneg)
     allow_unstable_dt: bool = _spec(False, "true or false")
@@ -164,7 +167,7 @@ class Output:
     checkpoint_every  steps between checkpoints, integer >= 1
     """
 
-    path: str = _spec("run.h5", "a file path")
+    path: str = _spec("run.h5", "a file path, not empty", lambda v: bool(v.strip()))
     every: int = _spec(10, "integer >= 1", lambda v: v >= 1)
     fields: str = _spec("midplane", "full, midplane or none", choices=("full", "midplane", "none"))
     checkpoint_every: int = _spec(100, "integer >= 1", lambda v: v >= 1)
@@ -235,7 +238,7 @@ class Scene:
                 kwargs[key] = float(value) if typ is float else value
             sections[sname] = scls(**kwargs)
         scene = cls(name=scene_name, **sections)
-        problems += scene._range_problems()
+        problems += scene._range_problems(skip={p[0] for p in problems if p[0]})
         if problems:
             raise SceneError(problems)
         return scene
@@ -248,6 +251,8 @@ class Scene:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise SceneError([(None, None, f"not valid TOML: {e}")]) from None
+        except RecursionError:
+            raise SceneError([(None, None, "not a scene: the TOML is nested too deeply")]) from None
         return cls.from_dict(data, name=name)
 
     @classmethod
@@ -293,13 +298,16 @@ class Scene:
         h = self.domain.h
         limits = [math.inf]
         if self.fiber.K > 0:
-            limits.append(STRETCH_LIMIT * h**2 / self.fiber.K)
+            limits.append(STRETCH_LIMIT * (h * h) / self.fiber.K)  # h * h: inf, not OverflowError, for absurd h
         if self.fiber.E > 0:
-            limits.append(BEND_LIMIT * h**4 / self.fiber.E)
+            limits.append(BEND_LIMIT * (h * h) * (h * h) / self.fiber.E)
         return min(limits)
 
     # ---- validation -----------------------------------------------------------------------
-    def _range_problems(self):
+    def _range_problems(self, skip=frozenset()):
+        """Every field out of its range, then the checks across fields whose inputs are all
+        valid (``skip``: fields already reported, e.g. of the wrong type): one problem is
+        reported once, never echoed by a check that read its default instead."""
         problems = []
         for sname in SECTIONS:
             sec = getattr(self, sname)
@@ -310,8 +318,24 @@ class Scene:
                 if bad:
                     allowed = f"allowed: {', '.join(choices)}" if choices else f"allowed: {f.metadata['doc']}"
                     problems.append((f"{sname}.{f.name}", value, allowed))
+        invalid = set(skip) | {p[0] for p in problems}
+
+        def valid(*names):
+            return not any(n in invalid for n in names)
+
         d = self.domain
-        if d.kind == "sphere":
+        if not valid("domain.n", "domain.length"):
+            return problems  # every check below needs h
+        out = Path(self.output.path)
+        if valid("output.path") and out.is_dir():
+            problems.append(("output.path", self.output.path, "is a directory; allowed: a file path"))
+        t = self.time
+        steps = t.t_end / t.dt if t.t_end > 0 else t.steps
+        if valid("time.dt", "time.t_end", "time.steps") and not steps <= MAX_STEPS:
+            field = "time.t_end" if t.t_end > 0 else "time.steps"
+            problems.append((field, getattr(t, field[5:]), f"gives {steps:.3g} steps of dt = {t.dt:g}; "
+                             f"allowed: at most {MAX_STEPS:.0e} steps"))
+        if d.kind == "sphere" and valid("domain.radius", "domain.marker_inset", "domain.kernel"):
             support = 3 if d.kernel == "bkp6" else 2
             need = 2 * (d.radius + (max(0.0, -d.marker_inset) + support) * d.h)
             if d.length <= need:
@@ -322,6 +346,8 @@ class Scene:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:
             problems.append(("fiber.phi", self.fiber.phi, "needed (> 0) when fiber.length = 0"))
+        if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt"):
+            return problems
         limit = self.fiber_dt_limit()
         if self.time.dt >= limit and not self.time.allow_unstable_dt:
             problems.append(("time.dt", self.time.dt,
@@ -351,6 +377,8 @@ def _read_source(source) -> tuple[str, str | None]:
             return path.read_text(), path.stem
         except OSError as e:
             raise SceneError([("scene", str(path), f"cannot be read: {e.strerror}")]) from None
+        except UnicodeDecodeError:
+            raise SceneError([("scene", str(path), "is not a text file (not UTF-8); allowed: a TOML scene file")]) from None
     return str(source), None
 
 
