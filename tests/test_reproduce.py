@@ -35,6 +35,9 @@ def test_tiny_reproduction_runs_skips_finished_runs_and_draws_figures_and_tables
     assert {"fiber_order.npz", "suspension_order.png", "correlation_fiber_tracers.npz", "summary-n32.md"} <= names
     table = (tmp_path / "summary-n32.md").read_text()
     assert all(name in table for name in NAMES)
+    assert {"ladder.md", "ladder.png"} <= names
+    ladder = (tmp_path / "ladder.md").read_text()
+    assert "| s_f late | 0.1 |" in ladder  # the fiber run's row (the tracer run has no fiber)
 
 
 def test_cli_reports_status_and_refuses_unknown_runs(tmp_path, capsys):

@@ -253,6 +253,133 @@ def summary(paths, early=(0.0, 10.0), late=(75.0, 100.0)) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The observables of the resolution ladder: name -> (description, function of an open run).
+def _metrics():
+    import numpy as np
+
+    from . import runs
+
+    def window(name, key, lo, hi):
+        def f(run):
+            t = run.times
+            span = t[-1]
+            a, b = (lo, hi) if span >= hi else (0.75 * span, span) if hi > 10 else (lo, hi)
+            return _window(t, getattr(runs, name)(run)[key], a, b)
+        return f
+
+    def at(name, key, time):
+        return lambda run: float(np.interp(time, run.times, getattr(runs, name)(run)[key]))
+
+    def lp_drop(run):
+        lp = runs.persistence_length(run)["ell_p"]
+        early = lp[run.times <= 10]
+        return float(early.min() / lp[0])
+
+    def extent_change(run):
+        r = runs.fiber_extent(run)["mean_radius"]
+        return _window(run.times, r, 75, 100) - float(r[0])
+
+    return {
+        "s(20)": ("suspension order at t = 20", at("suspension_order", "s", 20.0)),
+        "s late": ("suspension order, mean over t in [75, 100]", window("suspension_order", "s", 75, 100)),
+        "s_f early": ("fiber order, mean over t in [0, 10]", window("fiber_order", "s_f", 0, 10)),
+        "s_f late": ("fiber order, mean over t in [75, 100]", window("fiber_order", "s_f", 75, 100)),
+        "l_p min/l_p(0)": ("smallest ℓ_p over t <= 10 over its initial value (< 1: an initial drop)", lp_drop),
+        "l_p late": ("persistence length, mean over t in [75, 100]", window("persistence_length", "ell_p", 75, 100)),
+        "mean|X| change": ("mean distance of the fiber from the centre, late mean minus initial (< 0: condensing)",
+                           extent_change),
+    }
+
+
+def ladder(directory, names=None, tiny: bool = False) -> dict:
+    """The observables of every finished fiber run: ``{metric: {n: {β: [value per seed]}}}``."""
+    from .output import open_run
+
+    metrics = _metrics()
+    out: dict = {m: {} for m in metrics}
+    for n, paths in sorted(groups(directory, names, tiny).items()):
+        for path in paths:
+            with open_run(path) as run:
+                if run.fiber is None:
+                    continue
+                beta = float(run.scene.suspension.beta)
+                for m, (_, f) in metrics.items():
+                    out[m].setdefault(n, {}).setdefault(beta, []).append(f(run))
+    return out
+
+
+def ladder_table(values: dict) -> str:
+    """Markdown: per metric and β, the mean over seeds (and the seeds' range) at each n; then the
+    effect of β (mean at the largest β minus at β = 0) against the largest spread between seeds."""
+    import numpy as np
+
+    sizes = sorted({n for per_n in values.values() for n in per_n})
+    descriptions = {m: d for m, (d, _) in _metrics().items()}
+    lines = ["| observable | β | " + " | ".join(f"n = {n}" for n in sizes) + " |",
+             "|---|---:|" + "---:|" * len(sizes)]
+    effects = ["", "| observable | " + " | ".join(f"n = {n}: effect / seed spread" for n in sizes) + " |",
+               "|---|" + "---:|" * len(sizes)]
+    for m, per_n in values.items():
+        betas = sorted({b for per_b in per_n.values() for b in per_b})
+        for b in betas:
+            cells = []
+            for n in sizes:
+                v = per_n.get(n, {}).get(b)
+                if not v:
+                    cells.append("-")
+                elif len(v) == 1:
+                    cells.append(f"{v[0]:.3f}")
+                else:
+                    cells.append(f"{np.mean(v):.3f} ({min(v):.3f}-{max(v):.3f})")
+            lines.append(f"| {m} | {b:g} | " + " | ".join(cells) + " |")
+        row = []
+        for n in sizes:
+            per_b = per_n.get(n, {})
+            if 0.0 in per_b and len(per_b) > 1:
+                top = max(per_b)
+                effect = np.mean(per_b[top]) - np.mean(per_b[0.0])
+                spread = max((max(v) - min(v) for v in per_b.values() if len(v) > 1), default=float("nan"))
+                row.append(f"{effect:+.3f} / {spread:.3f}")
+            else:
+                row.append("-")
+        effects.append(f"| {m}: {descriptions[m]} | " + " | ".join(row) + " |")
+    return "\n".join(lines + effects) + "\n"
+
+
+def ladder_figure(values: dict, path) -> Path:
+    """One panel per observable: value against β, one colour per n, a dot per seed and a line
+    through the seeds' mean. Saves ``path`` (PNG) and the numbers beside it (``.npz``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    path = Path(path)
+    metrics = list(values)
+    fig, axes = plt.subplots(2, (len(metrics) + 1) // 2, figsize=(4 * ((len(metrics) + 1) // 2), 7), squeeze=False)
+    arrays = {}
+    for ax, m in zip(axes.flat, metrics):
+        for n, per_b in sorted(values[m].items()):
+            betas = sorted(per_b)
+            means = [np.mean(per_b[b]) for b in betas]
+            line, = ax.plot(betas, means, "-", label=f"n = {n}")
+            for b in betas:
+                ax.plot([b] * len(per_b[b]), per_b[b], "o", color=line.get_color(), ms=4)
+            arrays[f"{m}|n{n}|beta"] = np.array(betas)
+            arrays[f"{m}|n{n}|mean"] = np.array(means)
+        ax.set_title(m)
+        ax.set_xlabel("β")
+    for ax in axes.flat[len(metrics):]:
+        ax.axis("off")
+    axes.flat[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    np.savez(path.with_suffix(".npz"), **arrays)
+    return path
+
+
 def figures_and_tables(directory, names=None, tiny: bool = False, stream=sys.stderr) -> list[Path]:
     """For each grid size with finished runs: the figure set in ``DIR/figures/nN`` and the
     tables in ``DIR/summary-nN.md``. Returns the files written."""
@@ -267,4 +394,12 @@ def figures_and_tables(directory, names=None, tiny: bool = False, stream=sys.std
         table.write_text(f"# Reproduction runs at n = {n}\n\n" + summary(paths))
         written.append(table)
         stream.write(f"n = {n}: {len(paths)} runs, {len(report.written)} figure files, {table}\n")
+    values = ladder(directory, names, tiny)
+    if any(values[m] for m in values):
+        table = directory / "ladder.md"
+        table.write_text("# The observables at each resolution (mean over seeds, and their range)\n\n"
+                         + ladder_table(values))
+        (directory / "figures").mkdir(parents=True, exist_ok=True)
+        written += [table, ladder_figure(values, directory / "figures" / "ladder.png")]
+        stream.write(f"resolution ladder: {table}\n")
     return written
