@@ -119,12 +119,48 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    """Run a parameter sweep on dask.distributed (finished points are skipped)."""
+    from .errors import SceneError
+    from .sweep import Sweep, run
+
+    try:
+        sweep = Sweep.load(args.sweep)
+    except SceneError as e:
+        print(f"activefiber sweep: {e}", file=sys.stderr)
+        return 2
+    print(f"activefiber sweep: {len(sweep.points)} points -> {args.output}", file=sys.stderr)
+    try:
+        states = run(sweep, args.output, scheduler=args.scheduler, workers=args.workers,
+                     threads_per_run=args.threads_per_run)
+    except ModuleNotFoundError as e:
+        print(f"activefiber sweep: {e}", file=sys.stderr)
+        return 2
+    failed = [k for k, v in states.items() if v != "finished"]
+    print(f"activefiber sweep: {len(states) - len(failed)} of {len(states)} finished; {args.output}/summary.csv",
+          file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _expand_runs(paths) -> list:
+    """Run files, with a sweep directory standing for its finished runs."""
+    from pathlib import Path
+
+    from .sweep import run_files
+
+    out = []
+    for p in paths:
+        p = Path(p)
+        out += run_files(p) if p.is_dir() and (p / "sweep.json").exists() else [p]
+    return out
+
+
 def _cmd_figures(args) -> int:
     """Draw the paper's figure set from run files into a directory."""
     from .figures import make_figures
 
     try:
-        report = make_figures(args.runs, args.output)
+        report = make_figures(_expand_runs(args.runs), args.output)
     except (ValueError, OSError) as e:
         print(f"activefiber figures: {e}", file=sys.stderr)
         return 2
@@ -204,7 +240,7 @@ def _build_parser() -> argparse.ArgumentParser:
     stab.add_argument("--spectrum", action="store_true", help="also print all eigenvalues")
     stab.set_defaults(func=_cmd_stability)
     figs = sub.add_parser("figures", help="the paper's figure set (PNG + numbers) from run files")
-    figs.add_argument("runs", nargs="+", help="run files (.h5); one curve per run in the comparisons")
+    figs.add_argument("runs", nargs="+", help="run files (.h5) or sweep directories; one curve per run in the comparisons")
     figs.add_argument("-o", "--output", default="figures", help="output directory (default: figures)")
     figs.set_defaults(func=_cmd_figures)
     movie = sub.add_parser("movie", help="an MP4 of the fiber conformation (needs imageio-ffmpeg)")
@@ -214,6 +250,13 @@ def _build_parser() -> argparse.ArgumentParser:
     movie.add_argument("--size", type=int, default=480, help="frame side in pixels, a multiple of 16")
     movie.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     movie.set_defaults(func=_cmd_movie)
+    sw = sub.add_parser("sweep", help="run a parameter sweep (SWEEP.toml) on dask.distributed")
+    sw.add_argument("sweep", help="sweep file: a base scene and lists of values for dotted scene fields")
+    sw.add_argument("-o", "--output", required=True, help="directory of the sweep's run files")
+    sw.add_argument("--scheduler", help="address of a running dask scheduler (default: a local cluster)")
+    sw.add_argument("--workers", type=int, help="local cluster: worker processes, one run each (default: cores)")
+    sw.add_argument("--threads-per-run", type=int, default=1, help="engine threads of each run (default 1)")
+    sw.set_defaults(func=_cmd_sweep)
     rep = sub.add_parser("reproduce", help="run or resume the paper's reproduction run set into a directory")
     rep.add_argument("directory", help="where the run files, scenes and logs go")
     rep.add_argument("--jobs", type=int, default=2, help="runs at a time, sharing the cores (default 2)")
