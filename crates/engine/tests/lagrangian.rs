@@ -58,3 +58,33 @@ fn test_tracers_in_a_quiescent_suspension_do_not_move() {
     let moved = st.tracer_points().unwrap().iter().zip(&x0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(moved < 1e-14, "tracers moved by {moved}");
 }
+
+#[test]
+fn test_one_step_moves_the_fiber_by_its_immersed_boundary_mobility_times_its_force() {
+    // X¹ = X⁰ + Δt S*[L⁻¹ S[F(X⁰)]](X⁰), composed here from the fiber, ib and grid crates
+    use activefiber_fiber::FiberMechanics;
+    use activefiber_ib::{Placement, Spreader};
+    let grid = Grid::new(16, 2.0).unwrap();
+    let k = kernel("bkp6").unwrap();
+    let ds = 0.5 * grid.h();
+    let params = FiberParams { e: 1e-2, k: 1.0, beta: 0.0, ds };
+    let x0: Vec<f64> = arc(30, ds, 0.4).iter().map(|v| v * 1.03).collect();
+    let dt = 0.01;
+    let fiber = Fiber::new(grid, k, params, x0.clone(), TangentField::Vector, 1.4685 * grid.h()).unwrap();
+    let mut st = Stepper::new(grid, dt, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap();
+    st.run(1).unwrap();
+    let mut force = vec![0.0; x0.len()];
+    FiberMechanics::new().forces(&x0, None, &params, &mut force).unwrap();
+    let mut faces = Spreader::new(grid, k, Placement::Faces);
+    faces.set_points(&x0).unwrap();
+    let size = grid.size();
+    let (mut f, mut u, mut v) = (vec![0.0; 3 * size], vec![0.0; 3 * size], vec![0.0; x0.len()]);
+    faces.spread_add(&force, 3, None, &mut f).unwrap();
+    StokesSolver::new(grid).solve(&f, &mut u, None).unwrap();
+    faces.interpolate(&u, 3, &mut v).unwrap();
+    let moved = v.iter().fold(0.0f64, |a, b| a.max((dt * b).abs()));
+    assert!(moved > 1e-4, "the bent, stretched fiber should move: {moved}");
+    for (i, x) in st.fiber_points().unwrap().iter().enumerate() {
+        assert!((x - (x0[i] + dt * v[i])).abs() < 1e-12 * moved, "point coordinate {i}");
+    }
+}
