@@ -275,6 +275,25 @@ def _metrics():
         early = lp[run.times <= 10]
         return float(early.min() / lp[0])
 
+    def director_coherence(run):
+        # (3 λ_max(<m m>) - 1)/2 of the local directors m of the balls holding fiber (1: one
+        # director across the sphere; about 0 for directors in random directions), averaged over
+        # up to 6 frames of the late window
+        from . import analysis as an
+
+        x = run.fiber
+        t = run.times
+        lo = 75.0 if t[-1] >= 100 else 0.75 * t[-1]
+        frames = np.flatnonzero(t >= lo)
+        frames = frames[np.linspace(0, len(frames) - 1, min(6, len(frames))).astype(int)]
+        centers = runs.lattice_centers(runs.sphere_radius(run), runs.DEFAULT_LATTICE_SPACING)
+        values = []
+        for f in frames:
+            res = an.fiber_nematic(x[f], centers, an.DEFAULT_NEMATIC_RADIUS)
+            m = res["director"][res["count"] > 0]
+            values.append(1.5 * np.linalg.eigvalsh(np.einsum("ki,kj->ij", m, m) / len(m))[-1] - 0.5)
+        return float(np.mean(values))
+
     def extent_change(run):
         r = runs.fiber_extent(run)["mean_radius"]
         return _window(run.times, r, 75, 100) - float(r[0])
@@ -284,6 +303,8 @@ def _metrics():
         "s late": ("suspension order, mean over t in [75, 100]", window("suspension_order", "s", 75, 100)),
         "s_f early": ("fiber order, mean over t in [0, 10]", window("fiber_order", "s_f", 0, 10)),
         "s_f late": ("fiber order, mean over t in [75, 100]", window("fiber_order", "s_f", 75, 100)),
+        "director coherence late": ("order of the local fiber directors across the sphere, t in [75, 100]",
+                                    director_coherence),
         "l_p min/l_p(0)": ("smallest ℓ_p over t <= 10 over its initial value (< 1: an initial drop)", lp_drop),
         "l_p late": ("persistence length, mean over t in [75, 100]", window("persistence_length", "ell_p", 75, 100)),
         "mean|X| change": ("mean distance of the fiber from the centre, late mean minus initial (< 0: condensing)",
