@@ -5,7 +5,8 @@ repository (a coefficient scaled by 1.05-1.2, a term dropped or its sign flipped
 default suite there: ``cargo test --workspace`` first (Rust mutations only), then, if no Rust
 test failed, the extension is rebuilt and ``pytest -x`` runs with the physics test files first.
 A mutation is *killed* when a test fails; a *survivor* is a term no test pins. The table goes to
-``benchmarks/results/mutations.md`` with the first failing test of each mutation (the raw results
+``benchmarks/results/mutations.md`` with what killed each mutation: the failing tests of the first
+failing Rust test binary, or pytest's first failing test (the raw results
 in ``mutations.json``, so that a rerun of some ids updates their rows).
 
     python benchmarks/mutations.py                 # all mutations (about an hour on 2 cores)
@@ -154,9 +155,10 @@ def sh(cmd, cwd, env, timeout):
 
 
 def first_cargo_failure(out: str) -> str:
-    hit = re.search(r"^---- (\S+) stdout ----", out, re.M) or re.search(r"^test (\S+) \.\.\. FAILED", out, re.M)
-    if hit:
-        return hit.group(1)
+    """The failing tests of the first failing test binary (cargo stops there), comma-separated."""
+    hits = re.findall(r"^---- (\S+) stdout ----", out, re.M) or re.findall(r"^test (\S+) \.\.\. FAILED", out, re.M)
+    if hits:
+        return ", ".join(sorted(set(hits)))
     if "error[" in out or "could not compile" in out:
         return "(does not compile)"
     return "(cargo test failed)"
@@ -172,6 +174,9 @@ class Scratch:
 
     def __init__(self, root: Path):
         self.root = root
+        # the extension was last built from mutated Rust code: rebuild before a pytest stage
+        # that runs on the unmutated engine (a Python mutation)
+        self.extension_mutated = True
         self.src = root / "src"
         self.env = dict(os.environ, CARGO_TARGET_DIR=str(root / "target"), PYTHONPATH=str(self.src / "python"),
                         PYTHONDONTWRITEBYTECODE="1")
@@ -236,9 +241,15 @@ def run_one(scratch: Scratch, mut: Mutation) -> tuple[str, str, float]:
             code, out, _ = scratch.cargo_test()
             if code != 0:
                 return "cargo test", first_cargo_failure(out), time.perf_counter() - t0
+            scratch.extension_mutated = True
             code, out, _ = scratch.build_extension()
             if code != 0:
                 return "build", "(extension does not build)", time.perf_counter() - t0
+        elif scratch.extension_mutated:  # a Python mutation: the engine must be the unmutated one
+            code, out, _ = scratch.build_extension()
+            if code != 0:
+                raise SystemExit(f"the unmutated extension does not build:\n{out[-3000:]}")
+            scratch.extension_mutated = False
         code, out, _ = scratch.pytest()
         if code != 0:
             return "pytest", first_pytest_failure(out), time.perf_counter() - t0
@@ -269,6 +280,7 @@ def main(argv=None):
         if code != 0:
             raise SystemExit(f"the unmutated suite fails in {stage.__name__} ({secs:.0f} s):\n{out[-3000:]}")
     baseline = time.perf_counter() - t0
+    scratch.extension_mutated = False
     rows = []
     for mu in chosen:
         stage, test, secs = run_one(scratch, mu)
@@ -297,12 +309,13 @@ def render(merged: dict, baseline: float) -> str:
     done = [r for r in rows if r[1]]
     survived = [r for r in done if r[1]["stage"] == "SURVIVED"]
     lines = [header("Mutations of the model's physics terms", "Each row: one term changed in a scratch copy, "
-                    "then `cargo test --workspace` (Rust mutations) and `pytest -x` until the first failing test "
+                    "then `cargo test --workspace` (Rust mutations; the failing tests of the first failing test "
+                    "binary are listed) and, if no Rust test failed, `pytest -x` until its first failing test "
                     "(`python benchmarks/mutations.py`; rows of a partial rerun are merged from "
                     "`mutations.json`). Seconds include the incremental builds."), "",
              f"Last baseline (unmutated: cargo test, extension build, pytest): {baseline:.0f} s. "
              f"{len(done)} of {len(rows)} mutations run: {len(done) - len(survived)} killed, {len(survived)} survived.", "",
-             "| id | term changed | file | killed by | first failing test | s |", "|---|---|---|---|---|---:|"]
+             "| id | term changed | file | killed by | failing tests | s |", "|---|---|---|---|---|---:|"]
     for mu, r in rows:
         if not r:
             lines.append(f"| {mu.id} | {mu.term} | `{mu.path}` | not run | | |")

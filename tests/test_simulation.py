@@ -399,3 +399,18 @@ def test_cli_reports_expected_failures_in_one_line_and_exit_code_2(tmp_path):
 
 def test_the_default_scene_is_valid():
     assert Scene().validate().time.dt <= Scene().fiber_dt_limit()
+
+
+def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path):
+    import h5py
+
+    scene = tiny("periodic-suspension", tmp_path, steps=6)
+    path = Simulation(scene, cache_dir=False).run()
+    with h5py.File(path, "r+") as f:  # as if killed before the first checkpoint was written
+        f["checkpoint/meta"][...] = 0
+    (tmp_path / (path.name + ".creating")).write_text("left by a kill during creation")
+    with pytest.warns(UserWarning, match="starts from the beginning"):
+        Simulation(scene, resume=True, cache_dir=False).run()
+    with open_run(path) as run:
+        np.testing.assert_array_equal(run.steps, [0, 2, 4, 6])
+    assert not (tmp_path / (path.name + ".creating")).exists()

@@ -72,6 +72,10 @@ def scene_differences(stored: str, current: str) -> list[str]:
     return sorted(out)
 
 
+class NoCheckpointError(ValueError):
+    """A run file to resume holds no complete checkpoint (the run was killed before its first)."""
+
+
 class OutputExistsError(FileExistsError):
     """The output file exists and neither resume nor overwrite was asked for."""
 
@@ -125,7 +129,7 @@ class RunWriter:
             self.checkpoint = self._latest_checkpoint()
             if self.checkpoint is None:
                 self.f.close()
-                raise ValueError(f"{self.path}: no complete checkpoint to resume from")
+                raise NoCheckpointError(f"{self.path}: no complete checkpoint to resume from")
             self._truncate(self.checkpoint["frames"])
         else:
             # built under a temporary name and moved into place once in SWMR mode, so a reader
@@ -388,6 +392,9 @@ def prepare_path(path, resume: bool, overwrite: bool) -> None:
         raise OutputExistsError(f"{path} exists: pass --resume to continue it or --overwrite to replace it")
     if resume and not path.exists():
         raise FileNotFoundError(f"{path}: nothing to resume")
+    stale = path.with_name(path.name + ".creating")  # left by a run killed while creating its file
+    if stale.exists():
+        stale.unlink()
     if overwrite and path.exists():
         path.unlink()
         for side in (path.with_suffix(".xdmf"), path.with_name(path.name + ".recovering")):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from abc import ABC, abstractmethod
 import time as _time
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .output import RunWriter, prepare_path
+from .output import NoCheckpointError, RunWriter, prepare_path
 from .scene import Scene
 
 #: Symmetric tensor components of engine fields, in storage order.
@@ -335,7 +336,15 @@ class Simulation:
 
         q0, fiber, tracers = self._initial_state()
         layout = self._layout(q0, fiber, tracers)
-        self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__, resume=self.resume)
+        try:
+            self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__, resume=self.resume)
+        except NoCheckpointError:
+            # killed before its first checkpoint (the sphere's matrices are formed before it):
+            # nothing to continue from, so the run starts over in the same file
+            warnings.warn(f"{self.path} holds no checkpoint yet: the run starts from the beginning", stacklevel=2)
+            self.resume = False
+            self.path.unlink()
+            self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__)
         step0, time0 = 0, 0.0
         if self.resume:
             ck = self.writer.checkpoint
