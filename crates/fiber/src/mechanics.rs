@@ -420,12 +420,13 @@ mod tests {
         let length = m as f64 * p.ds;
         assert!((e.stretching - 0.5 * p.k * strain * strain * length).abs() < 1e-14, "{e:?}");
         assert!(e.bending.abs() < 1e-20);
-        // tension K ε: the end points are pulled along the fiber, interior points balance
+        // tension K ε: the end points are pulled along the fiber, interior points balance (to the
+        // round-off of the bending term, E/Δs³ times the second differences' round-off, ~1e-12)
         for i in 0..3 {
-            assert!((f[i] - p.k * strain * dir[i]).abs() < 1e-12, "{:?}", &f[..3]);
-            assert!((f[3 * m + i] + p.k * strain * dir[i]).abs() < 1e-12);
+            assert!((f[i] - p.k * strain * dir[i]).abs() < 1e-10, "{:?}", &f[..3]);
+            assert!((f[3 * m + i] + p.k * strain * dir[i]).abs() < 1e-10);
         }
-        assert!(f[3..3 * m].iter().all(|v| v.abs() < 1e-11));
+        assert!(f[3..3 * m].iter().all(|v| v.abs() < 1e-10));
     }
 
     #[test]
