@@ -79,13 +79,13 @@ MUTATIONS = (
       ("v += gik[k][p] * qkj[k][p] + qik[k][p] * gjk[k][p];", "v += 1.2 * (gik[k][p] * qkj[k][p] + qik[k][p] * gjk[k][p]);")),
     m("E7", "advection -u·∇Q, ×1.2", QRHS,
       ("(-ac[p] - 2.0", "(-1.2 * ac[p] - 2.0")),
-    m("E8", "translational diffusion κ = D_T Δt, ×1.2", "crates/py/src/stepper.rs",
+    m("E8", "translational diffusion κ = D_T Δt, ×1.2", "crates/engine/src/assemble.rs",
       ("let kappa = params.d_t * dt;", "let kappa = 1.2 * params.d_t * dt;")),
     # active stress
     m("E9", "active stress σ_a ∇·Q, periodic (spectral path), ×1.2", DOMAIN,
       ("let factor = sigma_a * solver.grid().size() as f64;", "let factor = 1.2 * sigma_a * solver.grid().size() as f64;")),
-    m("E10", "active stress σ_a ∇·(χQ), real-space path (sphere), ×1.2", STEPPER,
-      ("let sa = s.params.sigma_a;", "let sa = 1.2 * s.params.sigma_a;")),
+    m("E10", "active stress σ_a ∇·(χQ), real-space path (sphere; first periodic step), ×1.2", STEPPER,
+      ("force.par_iter_mut().for_each(|v| *v *= sigma_a);", "force.par_iter_mut().for_each(|v| *v *= 1.2 * sigma_a);")),
     m("E11", "active stress outside the sphere not masked", STEPPER,
       ("mask(&s.q, inside, &mut s.masked);\n                            &s.masked", "let _ = inside;\n                            &s.q")),
     # anchoring and the exterior
@@ -94,14 +94,14 @@ MUTATIONS = (
     m("E13", "anchoring tangential part (1 - ν)/2 (I - nn), ×1.2", DOMAIN,
       ("nu * nn + 0.5 * (1.0 - nu) * (delta - nn)", "nu * nn + 0.6 * (1.0 - nu) * (delta - nn)")),
     m("E14", "exterior right side not reset to the anchoring", DOMAIN,
-      ("if !data.inside[p] {\n                        hc[p] = ext[p];", "if !data.inside[p] && ext[p].is_nan() {\n                        hc[p] = ext[p];")),
+      ("if !self.inside[p] {\n                    hc[p] = ext[p];", "if !self.inside[p] && ext[p].is_nan() {\n                    hc[p] = ext[p];")),
     # the fiber's coupling (engine)
     m("E15", "tangent field prefactor π r_h², ×1.2", LAGR,
       ("tau_scale: std::f64::consts::PI * r_h * r_h,", "tau_scale: 1.2 * std::f64::consts::PI * r_h * r_h,")),
     m("E16", "tensor tangent field T = π r_h² S[τ̂τ̂ Δs], ×1.2", LAGR,
       ("self.values[6 * s + c] = w * t[i] * t[j];", "self.values[6 * s + c] = 1.2 * w * t[i] * t[j];")),
     m("E17", "fiber force on the fluid S[F], ×1.2", LAGR,
-      ("        self.evaluate(q)?;\n        self.mover.spreader()", "        self.evaluate(q)?;\n        self.forces.iter_mut().for_each(|f| *f *= 1.2);\n        self.mover.spreader()")),
+      ("        self.evaluate(q)?;\n        Ok(self.mover.spreader()", "        self.evaluate(q)?;\n        self.forces.iter_mut().for_each(|f| *f *= 1.2);\n        Ok(self.mover.spreader()")),
     m("E18", "Lagrangian velocity dX/dt = S*[u], ×1.2", LAGR,
       ("*x += dt * v;", "*x += 1.2 * dt * v;")),
     # fiber mechanics (energy and force changed together: a consistent but wrong model)

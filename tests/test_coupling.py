@@ -18,13 +18,13 @@ from activefiber import _engine, stability
 from activefiber._equilibrium import TRACELESS_BASIS
 from activefiber.closure import engine_closure
 
-SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+from activefiber.tensors import SYM_INDEX as SYM
+from engine_scenes import engine_scene
 
 
 def stepper(n, length, dt, tau, *, sigma_a, D_R, beta, q0):
-    cfg = {"dt": dt, "domain": "periodic", "kernel": "bkp6", "sigma_a": sigma_a, "D_T": 0.0,
-           "D_R": D_R, "beta": beta, "tangent_field": "vector", "imposed_tangent": list(tau)}
-    return _engine.Stepper(n, length, cfg, np.ascontiguousarray(q0), None, None, engine_closure())
+    scene = engine_scene(n, length, dt, suspension=dict(sigma_a=sigma_a, D_T=0.0, D_R=D_R, beta=beta))
+    return _engine.Stepper(scene, np.ascontiguousarray(q0), None, None, engine_closure(), imposed_tangent=list(tau))
 
 
 def to6(full):
@@ -120,9 +120,8 @@ def test_one_step_moves_a_passive_fiber_by_its_immersed_boundary_mobility_times_
     s = np.arange(41) * ds
     x0 = np.ascontiguousarray(np.stack([0.35 * np.cos(s / 0.35), 0.35 * np.sin(s / 0.35), 0.2 * s], axis=1) * 1.03)
     params = fib.FiberParams(E=1e-2, K=1.0, beta=0.0, ds=ds)
-    cfg = {"dt": dt, "domain": "periodic", "kernel": "bkp6", "E": params.E, "K": params.K, "ds": ds,
-           "r_h": hydrodynamic_radius("bkp6", grid)}
-    st = _engine.Stepper(n, length, cfg, None, x0, None, None)
+    scene = engine_scene(n, length, dt, fiber=dict(E=params.E, K=params.K, ds_over_h=0.5))
+    st = _engine.Stepper(scene, None, x0, r_h=hydrodynamic_radius("bkp6", grid))
     st.run(1)
     force = fib.forces(x0, params)
     faces = Spreader(grid, "faces", "bkp6", x0)

@@ -12,6 +12,7 @@ import pytest
 
 import activefiber
 from activefiber import NumericalError, Scene, Simulation, open_run
+from engine_scenes import engine_scene
 from activefiber.scene import builtin_names
 
 SPHERE_TINY = {"n": 16, "length": 4.0}
@@ -126,13 +127,18 @@ def test_coupled_step_is_first_order_in_dt(tmp_path):
     assert 0.8 < order < 1.25, (e1, e2, order)
 
 
-# Quickstart (sphere) resumes bitwise. A periodic active suspension resumes to round-off: the
-# uninterrupted step forms the active force from the Q spectrum of the previous Q solve, the
-# resumed one from the checkpointed Q in real space.
-@pytest.mark.parametrize("name, tolerance", [("quickstart", 0.0), ("periodic-suspension", 1e-13)])
-def test_resume_equals_an_uninterrupted_run(tmp_path, name, tolerance):
+# Both resume bitwise: the sphere's state is Q, X and the tracers; a periodic active
+# suspension also carries the active force spectra its last Q solve formed, which the checkpoint
+# saves ("carried").
+PERIODIC_FIBER = {"fiber": {"enabled": True, "length": 3.0, "relax_steps": 0},
+                  "suspension": {"beta": 0.2}, "time": {"dt": 0.002}}
+
+
+@pytest.mark.parametrize("name, sections", [("quickstart", {}), ("periodic-suspension", {}),
+                                            ("periodic-suspension", PERIODIC_FIBER)])
+def test_resume_equals_an_uninterrupted_run(tmp_path, name, sections):
     def scene(path, steps):
-        s = tiny(name, tmp_path, steps=steps)
+        s = tiny(name, tmp_path, steps=steps, **sections)
         d = s.to_dict()
         d["output"].update(path=str(path), checkpoint_every=4, fields="midplane")
         return Scene.from_dict(d)
@@ -150,7 +156,7 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, name, tolerance):
             np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
         qa, qb = a.field("Q_mid")[-1], b.field("Q_mid")[-1]
         assert np.abs(qa - qa.mean(axis=(1, 2), keepdims=True)).max() > 1e-4  # Q is not uniform
-        assert np.abs(qa - qb).max() <= tolerance
+        np.testing.assert_array_equal(qa, qb)
 
 
 def wait_for_frames(path, count, timeout=120.0):
@@ -237,9 +243,8 @@ def test_engine_step_matches_the_numpy_reference_step():
 
     grid = PeriodicGrid(16, 2 * np.pi)
     q = isotropic_q(16, 0.08, 3, grid)
-    cfg = {"dt": 0.05, "domain": "periodic", "kernel": "bkp6", "sigma_a": -1.0, "D_T": 1e-2, "D_R": 1e-3,
-           "beta": 0.0, "tangent_field": "vector"}
-    st = _engine.Stepper(16, 2 * np.pi, cfg, q, None, None, engine_closure())
+    scene = engine_scene(16, 2 * np.pi, 0.05, suspension=dict(sigma_a=-1.0, D_T=1e-2, D_R=1e-3, beta=0.0))
+    st = _engine.Stepper(scene, q, None, None, engine_closure())
     table = Table.load()
     ref = q
     for _ in range(3):
@@ -282,9 +287,8 @@ def test_infeasible_q_is_projected_in_the_state_and_the_trace_stays_one():
     q = isotropic_q(n, 0.05, 4, grid)
     # a block with eigenvalues (0.6, 0.45, -0.05): outside the feasible set
     q[:, 4:8, 4:8, 4:8] = np.array([0.6, 0.0, 0.0, 0.45, 0.0, -0.05])[:, None, None, None]
-    cfg = {"dt": 0.05, "domain": "periodic", "kernel": "bkp6", "sigma_a": -1.0, "D_T": 1e-3, "D_R": 1e-3,
-           "beta": 0.0, "tangent_field": "vector"}
-    st = _engine.Stepper(n, 2 * np.pi, cfg, np.ascontiguousarray(q), None, None, engine_closure())
+    scene = engine_scene(n, 2 * np.pi, 0.05, suspension=dict(sigma_a=-1.0, D_T=1e-3, D_R=1e-3, beta=0.0))
+    st = _engine.Stepper(scene, np.ascontiguousarray(q), None, None, engine_closure())
     st.run(10)
     assert st.diagnostics()["closure_projections"] >= 64
     q1 = st.q()

@@ -25,6 +25,7 @@ from numpy.lib.stride_tricks import sliding_window_view as windows
 from scipy.spatial import cKDTree
 
 from . import _pairs
+from .tensors import SYM_INDEX, SYM_NAMES, from_sym6
 
 # Largest number of points for which method="auto" sums over every pair.
 EXACT_MAX_POINTS = 10_000
@@ -32,9 +33,6 @@ EXACT_MAX_POINTS = 10_000
 DEFAULT_SAMPLED_PAIRS = 10_000_000
 # Default ball radius of the fiber nematic tensor: one tenth of the sphere diameter (R = 1).
 DEFAULT_NEMATIC_RADIUS = 0.2
-# Storage order of the 6-component symmetric tensor layout (as the grid's SYM_COMPONENTS).
-SYM_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
-_SYM_INDEX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 # ----------------------------------------------------------------------------------- checks
@@ -216,7 +214,7 @@ def fiber_nematic(X, centers, radius: float = DEFAULT_NEMATIC_RADIUS) -> dict:
     total = np.bincount(ball, w, minlength=k)
     moment = np.full((k, 3, 3), np.nan)
     full = total > 0
-    for a, b in _SYM_INDEX:
+    for a, b in SYM_INDEX:
         s = np.bincount(ball, w * tau[seg, a] * tau[seg, b], minlength=k)[full] / total[full]
         moment[full, a, b] = moment[full, b, a] = s
     s_f = np.full(k, np.nan)
@@ -243,12 +241,8 @@ def _full_tensor(Q, layout: str, axis: int) -> np.ndarray:
         raise ValueError(f"layout = {layout!r}; expected 'full' or 'sym6'")
     if q.ndim < 1 or not -q.ndim <= axis < q.ndim or q.shape[axis] != 6:
         raise ValueError(f"Q has shape {q.shape} and axis = {axis}; layout 'sym6' expects "
-                         "6 components (xx, xy, xz, yy, yz, zz) along that axis")
-    q = np.moveaxis(q, axis, -1)
-    full = np.empty(q.shape[:-1] + (3, 3))
-    for n, (a, b) in enumerate(_SYM_INDEX):
-        full[..., a, b] = full[..., b, a] = q[..., n]
-    return full
+                         f"6 components ({', '.join(SYM_NAMES)}) along that axis")
+    return from_sym6(q, axis)
 
 
 def suspension_order(Q, layout: str = "full", axis: int = 0) -> np.ndarray:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _engine
+from .tensors import to_sym6
 
 #: Default fiber spacing as a fraction of the grid spacing h (IB markers at h/2 do not leak).
 DS_FRACTION_OF_H = 0.5
@@ -101,17 +102,13 @@ def _points(X) -> np.ndarray:
     return X
 
 
-_SYM = ([0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2])
-
-
 def sym6(Q) -> np.ndarray:
-    """Symmetric components ``xx, xy, xz, yy, yz, zz`` of ``Q`` of shape ``(..., 3, 3)``.
+    """Symmetric components (``activefiber.tensors`` order) of ``Q`` of shape ``(..., 3, 3)``,
+    along the last axis.
 
     The symmetric part is taken (``Q : τ̂τ̂`` only sees it).
     """
-    Q = np.asarray(Q, dtype=np.float64)
-    S = 0.5 * (Q + np.swapaxes(Q, -1, -2))
-    return np.ascontiguousarray(S[..., _SYM[0], _SYM[1]])
+    return to_sym6(Q, axis=-1)
 
 
 def _q_mid(Q_mid, M: int):

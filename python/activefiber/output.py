@@ -30,6 +30,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .tensors import SYM_NAMES
+
 FORMAT = "activefiber-run"
 FORMAT_VERSION = 2
 
@@ -174,6 +176,9 @@ class RunWriter:
                 # checkpoint) lies past the end of file a concurrent reader has cached, and
                 # opening the dataset then fails with "invalid dataset size"
                 g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype))
+            # the engine's carried state (its size is the engine's business): chunked and
+            # resizable, which SWMR mode allows to grow
+            g.create_dataset("carried", shape=(0,), maxshape=(None,), chunks=(1 << 16,), dtype="f8")
         ck.create_dataset("meta", data=np.zeros((2, 4)))
         f.flush()
 
@@ -256,6 +261,10 @@ class RunWriter:
         self.f.flush()
         g = self.f[f"checkpoint/slot{slot}"]
         for name, value in state.items():
+            if name not in g:  # "carried" in a file written before it existed
+                continue
+            if g[name].maxshape[0] is None and g[name].shape != np.shape(value):
+                g[name].resize(np.shape(value))
             g[name][...] = value
         self.f.flush()
         meta[slot] = (1, step, self.frames, time)
@@ -348,7 +357,7 @@ class Run:
         d = self.scene.domain
         centres = -d.length / 2 + (np.arange(d.n) + 0.5) * d.h
         coords = {"time": self.times, "component": ["x", "y", "z"], "x": centres, "y": centres, "z": centres,
-                  "sym": ["xx", "xy", "xz", "yy", "yz", "zz"]}
+                  "sym": list(SYM_NAMES)}
         data = {"step": (("time",), self.steps)}
         if self.fiber is not None:
             data["fiber"] = (("time", "point", "component"), self.fiber)

@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, analysis
 from .output import NoCheckpointError, RunWriter, prepare_path
 from .scene import Scene
+from .tensors import DIAGONAL, SYM_NAMES
 
-#: Symmetric tensor components of engine fields, in storage order.
-SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 DIAGNOSTICS_FIBER = ("fiber_energy", "fiber_bending", "fiber_stretching", "fiber_alignment",
                      "stretch_max", "stretch_mean", "stretch_min")
 DIAGNOSTICS_ALWAYS = ("max_u", "closure_projections", "seconds_per_step")
@@ -46,41 +45,16 @@ def isotropic_q(n: int, amplitude: float, seed: int, grid) -> np.ndarray:
     """``I/3`` plus a smooth random traceless symmetric perturbation of max amplitude
     ``amplitude``: white noise smoothed over about two cells by a screened Poisson solve."""
     q = np.zeros((6, n, n, n))
-    for c, (i, j) in enumerate(SYM):
-        if i == j:
-            q[c] = 1.0 / 3.0
+    q[list(DIAGONAL)] = 1.0 / 3.0
     if amplitude == 0:
         return q
     rng = np.random.default_rng(seed)
     noise = grid.solve_helmholtz(np.ascontiguousarray(rng.standard_normal((6, n, n, n))), (2 * grid.h) ** 2)
-    trace = (noise[0] + noise[3] + noise[5]) / 3.0
-    for c in (0, 3, 5):
+    trace = noise[list(DIAGONAL)].sum(axis=0) / 3.0
+    for c in DIAGONAL:
         noise[c] -= trace
     noise *= amplitude / np.abs(noise).max()
     return np.ascontiguousarray(q + noise)
-
-
-def anchor_exterior(q6: np.ndarray, grid, radius: float, nu: float) -> None:
-    """Set Q outside the sphere to the radially extended anchoring ``ν nn + (1 - ν)/2 (I - nn)``,
-    the value the inert exterior relaxes to, so the first step sees no jump at the wall."""
-    x = grid.nodes("center")
-    r = np.linalg.norm(x, axis=-1)
-    out = r >= radius
-    nrm = x[out] / r[out, None]
-    for c, (i, j) in enumerate(SYM):
-        q6[c][out] = nu * nrm[:, i] * nrm[:, j] + 0.5 * (1 - nu) * ((i == j) - nrm[:, i] * nrm[:, j])
-
-
-def suspension_order(q6: np.ndarray, inside=None) -> tuple[float, float]:
-    """Mean and max of ``s = (3 λ_max(Q) - 1)/2`` over the fluid cells."""
-    full = np.empty(q6.shape[1:] + (3, 3))
-    for c, (i, j) in enumerate(SYM):
-        full[..., i, j] = q6[c]
-        full[..., j, i] = q6[c]
-    s = 1.5 * np.linalg.eigvalsh(full)[..., -1] - 0.5
-    if inside is not None:
-        s = s[inside]
-    return float(s.mean()), float(s.max())
 
 
 def midplane(field: np.ndarray) -> np.ndarray:
@@ -251,8 +225,6 @@ class Simulation:
         s, d = self.scene, self.scene.domain
         grid = PeriodicGrid(d.n, d.length)
         q0 = isotropic_q(d.n, s.suspension.perturbation, s.suspension.seed, grid) if s.suspension.enabled else None
-        if q0 is not None and d.kind == "sphere":
-            anchor_exterior(q0, grid, d.radius, s.suspension.nu)
         fiber = None
         radius = d.radius if d.kind == "sphere" else 0.4 * d.length
         if s.fiber.enabled:
@@ -277,17 +249,6 @@ class Simulation:
             pts = pts[np.einsum("ij,ij->i", pts, pts) < 1][: s.tracers.count] * radius
             tracers = np.ascontiguousarray(pts)
         return q0, fiber, tracers
-
-    def _config(self) -> dict:
-        s, d = self.scene, self.scene.domain
-        cfg = {"dt": s.time.dt, "domain": d.kind, "kernel": d.kernel, "radius": d.radius,
-               "marker_spacing": d.marker_spacing, "marker_inset": d.marker_inset, "tikhonov": d.tikhonov,
-               "cache_dir": str(self.cache_dir) if self.cache_dir else None, "nu": s.suspension.nu,
-               "sigma_a": s.suspension.sigma_a, "D_T": s.suspension.D_T, "D_R": s.suspension.D_R,
-               "beta": s.suspension.beta, "tangent_field": s.suspension.tangent_field}
-        if s.fiber.enabled:
-            cfg.update(E=s.fiber.E, K=s.fiber.K, ds=s.fiber.ds_over_h * d.h, r_h=self.r_h)
-        return cfg
 
     def _layout(self, q0, fiber, tracers) -> dict:
         n = self.scene.domain.n
@@ -314,7 +275,7 @@ class Simulation:
         coords = {"component": ["x", "y", "z"]}
         dims = {}
         if fields:
-            coords |= {"x": centres, "y": centres, "sym": ["xx", "xy", "xz", "yy", "yz", "zz"]}
+            coords |= {"x": centres, "y": centres, "sym": list(SYM_NAMES)}
             space = ("x", "y", "z") if kind == "full" else ("x", "y")
             if kind == "full":
                 coords["z"] = centres
@@ -345,25 +306,20 @@ class Simulation:
             self.resume = False
             self.path.unlink()
             self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__)
-        step0, time0 = 0, 0.0
-        if self.resume:
-            ck = self.writer.checkpoint
-            st = ck["state"]
-            q0, fiber, tracers = st.get("q", q0), st.get("fiber", fiber), st.get("tracers", tracers)
-            step0, time0 = ck["step"], ck["time"]
-        d = self.scene.domain
         closure = engine_closure() if q0 is not None else None
         try:
-            self.stepper = _engine.Stepper(d.n, d.length, self._config(), q0, fiber, tracers, closure)
+            self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure, r_h=self.r_h,
+                                           cache_dir=str(self.cache_dir) if self.cache_dir else None)
+            if self.resume:
+                ck = self.writer.checkpoint
+                st = ck["state"]
+                carried = st.get("carried")
+                self.stepper.set_state(ck["step"], ck["time"], st.get("q"), st.get("fiber"), st.get("tracers"),
+                                       carried if carried is not None and carried.size else None)
         except BaseException:
             self.writer.close()
             raise
-        self.stepper.set_state(step0, time0)
-        self.inside = None
-        if d.kind == "sphere":
-            x = (np.arange(d.n) + 0.5) * d.h - d.length / 2
-            X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
-            self.inside = X**2 + Y**2 + Z**2 < d.radius**2
+        self.inside = self.stepper.inside()
         if not self.resume:
             self.write_frame()
             self.write_checkpoint()
@@ -386,6 +342,7 @@ class Simulation:
             v = getter()
             if v is not None:
                 out[name] = v
+        out["carried"] = self.stepper.carried()
         return out
 
     def write_frame(self):
@@ -414,7 +371,9 @@ class Simulation:
         diag["seconds_per_step"] = (now - self._last_wall) / steps if self._last_wall and steps else math.nan
         self._last_wall, self._last_step = now, self.step
         if q is not None:
-            diag["order_mean"], diag["order_max"] = suspension_order(q, self.inside)
+            s = analysis.suspension_order(q, "sym6", 0)
+            s = s[self.inside] if self.inside is not None else s
+            diag["order_mean"], diag["order_max"] = float(s.mean()), float(s.max())
         self.last_diagnostics = diag
         for name in self.writer.layout["diagnostics"]:
             data[f"diagnostics/{name}"] = float(diag.get(name, math.nan))

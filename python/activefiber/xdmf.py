@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-SYM_NAMES = ("xx", "xy", "xz", "yy", "yz", "zz")
+from .tensors import SYM_NAMES
+
 #: The stored field sets: dimension, Q and u datasets, node coordinate dataset.
 FIELD_SETS = {"full": (3, "/fields/Q", "/fields/u", "/geometry/cell_nodes"),
               "midplane": (2, "/fields/Q_mid", "/fields/u_mid", "/geometry/section_nodes")}

@@ -23,8 +23,8 @@ const CHUNK: usize = 2048;
 /// Vectors per block of the staged kernel: enough for the processor to overlap the stages'
 /// dependency chains, few enough that the block's intermediates stay in L1.
 const BLOCK: usize = 8;
-/// Index pairs of the 6-component symmetric order xx, xy, xz, yy, yz, zz.
-const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+/// The six components of a symmetric tensor field, in the grid's storage order.
+const PAIRS: [(usize, usize); 6] = activefiber_grid::SYM_COMPONENTS;
 /// Stand-in for the lanes past the end of a field: the isotropic state (feasible).
 const FILL_Q: [f64; 6] = [1.0 / 3.0, 0.0, 0.0, 1.0 / 3.0, 0.0, 1.0 / 3.0];
 

@@ -54,6 +54,19 @@ impl SphereData {
         let boundary_q = marker_normals.chunks(3).flat_map(|nm| anchoring(nu, [nm[0], nm[1], nm[2]])).collect();
         SphereData { inside, boundary_q, exterior_q }
     }
+
+    /// Set Q outside the ball to the extended anchoring (the exterior's state at all times).
+    pub fn anchor_exterior(&self, h: &mut [f64]) {
+        let size = self.inside.len();
+        h.par_chunks_mut(size).enumerate().for_each(|(c, hc)| {
+            let ext = &self.exterior_q[c * size..(c + 1) * size];
+            for p in 0..size {
+                if !self.inside[p] {
+                    hc[p] = ext[p];
+                }
+            }
+        });
+    }
 }
 
 /// The flow solve.
@@ -67,18 +80,18 @@ impl Flow {
     /// [`QSolver::solve_forming_active_force`], plus the face force `extra` if given.
     pub fn solve_from_spectra(&mut self, extra: Option<&[f64]>, u: &mut [f64]) -> Result<(), EngineError> {
         let Flow::Periodic(s) = self else {
-            return Err(EngineError::Invalid("the active force spectra exist only in a periodic box".into()));
+            return Err(EngineError::Conflict("the active force spectra exist only in a periodic box"));
         };
         match extra {
             Some(f) => s.solve_adding(f, u),
             None => s.solve_spectral(u, None),
         }
-        .map_err(|e| EngineError::Invalid(e.to_string()))
+        .map_err(EngineError::from)
     }
 
     pub fn solve(&mut self, f: &[f64], u: &mut [f64]) -> Result<(), EngineError> {
         match self {
-            Flow::Periodic(s) => s.solve(f, u, None).map_err(|e| EngineError::Invalid(e.to_string())),
+            Flow::Periodic(s) => s.solve(f, u, None).map_err(EngineError::from),
             Flow::Sphere(s) => {
                 s.solve(f, u);
                 Ok(())
@@ -97,21 +110,13 @@ impl QSolver {
     /// Replace the exterior right side by the extended anchoring (sphere only).
     pub fn prepare_rhs(&self, h: &mut [f64]) {
         if let QSolver::Sphere { data, .. } = self {
-            let size = data.inside.len();
-            h.par_chunks_mut(size).enumerate().for_each(|(c, hc)| {
-                let ext = &data.exterior_q[c * size..(c + 1) * size];
-                for p in 0..size {
-                    if !data.inside[p] {
-                        hc[p] = ext[p];
-                    }
-                }
-            });
+            data.anchor_exterior(h);
         }
     }
 
     pub fn solve(&mut self, h: &[f64], q: &mut [f64]) -> Result<(), EngineError> {
         match self {
-            QSolver::Periodic { solver, kappa } => solver.solve(h, *kappa, q).map_err(|e| EngineError::Invalid(e.to_string())),
+            QSolver::Periodic { solver, kappa } => solver.solve(h, *kappa, q).map_err(EngineError::from),
             QSolver::Sphere { solver, data } => {
                 solver.solve(h, &data.boundary_q, q);
                 Ok(())
@@ -133,7 +138,7 @@ impl QSolver {
                     .solve_visiting(h, *kappa, q, |c, spec| {
                         stokes.add_tensor_divergence(c, spec, factor).expect("the Stokes and Helmholtz solvers share one grid")
                     })
-                    .map_err(|e| EngineError::Invalid(e.to_string()))?;
+                    .map_err(EngineError::from)?;
                 Ok(true)
             }
             (this, _) => this.solve(h, q).map(|_| false),

@@ -6,10 +6,6 @@ use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, Fibe
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{Kernel, Placement, Spreader};
 
-fn ib_err(e: impl std::fmt::Display) -> EngineError {
-    EngineError::Invalid(e.to_string())
-}
-
 /// How the fiber's tangents enter the suspension (DESIGN.md 2.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TangentField {
@@ -29,17 +25,17 @@ pub struct Mover {
 impl Mover {
     pub fn new(grid: Grid, kernel: &'static dyn Kernel, x: Vec<f64>) -> Result<Self, EngineError> {
         let mut faces = Spreader::new(grid, kernel, Placement::Faces);
-        faces.set_points(&x).map_err(ib_err)?;
+        faces.set_points(&x)?;
         let velocity = vec![0.0; x.len()];
         Ok(Mover { x, faces, velocity })
     }
     /// Recompute the kernel weights at the current positions.
     pub fn locate(&mut self) -> Result<(), EngineError> {
-        self.faces.set_points(&self.x).map_err(ib_err)
+        Ok(self.faces.set_points(&self.x)?)
     }
     /// `X += dt S*[u](X)` with the weights of the last [`Mover::locate`].
     pub fn advance(&mut self, u: &[f64], dt: f64) -> Result<(), EngineError> {
-        self.faces.interpolate(u, 3, &mut self.velocity).map_err(ib_err)?;
+        self.faces.interpolate(u, 3, &mut self.velocity)?;
         for (x, v) in self.x.iter_mut().zip(&self.velocity) {
             *x += dt * v;
         }
@@ -69,7 +65,7 @@ pub struct Fiber {
 
 impl Fiber {
     pub fn new(grid: Grid, kernel: &'static dyn Kernel, params: FiberParams, x: Vec<f64>, tangent_field: TangentField, r_h: f64) -> Result<Self, EngineError> {
-        params.validate().map_err(ib_err)?;
+        params.validate()?;
         let m = x.len() / 3 - 1;
         let comps = match tangent_field {
             TangentField::Vector => 3,
@@ -95,34 +91,28 @@ impl Fiber {
     /// and the energy of the current state (kept for [`Fiber::energy`]).
     pub fn evaluate(&mut self, q: Option<&[f64]>) -> Result<(), EngineError> {
         self.mover.locate()?;
-        segment_midpoints(&self.mover.x, &mut self.mids).map_err(ib_err)?;
-        self.centres.set_points(&self.mids).map_err(ib_err)?;
+        segment_midpoints(&self.mover.x, &mut self.mids)?;
+        self.centres.set_points(&self.mids)?;
         let q_mid = match q {
             Some(q) if self.params.beta != 0.0 => {
-                self.centres.interpolate(q, 6, &mut self.q_mid).map_err(ib_err)?;
+                self.centres.interpolate(q, 6, &mut self.q_mid)?;
                 Some(self.q_mid.as_slice())
             }
             _ => None,
         };
-        self.last_energy = self.mech.forces(&self.mover.x, q_mid, &self.params, &mut self.forces).map_err(|e| {
-            if e.is_numerical() {
-                EngineError::Blowup { step: 0, time: 0.0, field: "fiber" }
-            } else {
-                ib_err(e)
-            }
-        })?;
+        self.last_energy = self.mech.forces(&self.mover.x, q_mid, &self.params, &mut self.forces)?;
         Ok(())
     }
 
     /// Step 1 of DESIGN.md 2.5: [`Fiber::evaluate`], then spread the forces into `force` (added).
     pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
         self.evaluate(q)?;
-        self.mover.spreader().spread_add(&self.forces, 3, None, force).map_err(ib_err)
+        Ok(self.mover.spreader().spread_add(&self.forces, 3, None, force)?)
     }
 
     /// The tangent tensor `T` at centres (`6 n³`) from the fiber at the located positions.
     pub fn tangent_tensor(&mut self, t_field: &mut [f64], work: &mut [f64]) -> Result<(), EngineError> {
-        tangents(&self.mover.x, &mut self.tau).map_err(ib_err)?;
+        tangents(&self.mover.x, &mut self.tau)?;
         let w = self.tau_scale * self.params.ds;
         let m = self.tau.len() / 3;
         match self.tangent_field {
@@ -130,7 +120,7 @@ impl Fiber {
                 for (v, t) in self.values.iter_mut().zip(&self.tau) {
                     *v = w * t;
                 }
-                self.centres.spread(&self.values, 3, None, work).map_err(ib_err)?;
+                self.centres.spread(&self.values, 3, None, work)?;
                 let size = t_field.len() / 6;
                 for (c, &(i, j)) in activefiber_grid::SYM_COMPONENTS.iter().enumerate() {
                     for p in 0..size {
@@ -145,7 +135,7 @@ impl Fiber {
                         self.values[6 * s + c] = w * t[i] * t[j];
                     }
                 }
-                self.centres.spread(&self.values, 6, None, t_field).map_err(ib_err)?;
+                self.centres.spread(&self.values, 6, None, t_field)?;
             }
         }
         Ok(())
@@ -157,6 +147,6 @@ impl Fiber {
     }
 
     pub fn stretch(&self) -> Result<StretchStats, EngineError> {
-        stretch_stats(&self.mover.x, self.params.ds).map_err(ib_err)
+        Ok(stretch_stats(&self.mover.x, self.params.ds)?)
     }
 }

@@ -8,6 +8,7 @@
 //! A scene's components are chosen once when the [`Stepper`] is built; an absent component
 //! (no fiber, no tracers, no suspension, no flow) costs nothing in the step.
 
+mod assemble;
 mod bingham;
 mod domain;
 mod error;
@@ -16,6 +17,7 @@ mod qrhs;
 mod stepper;
 mod timers;
 
+pub use assemble::{BuiltFactor, DomainConfig, FiberConfig, StepConfig, SuspensionConfig};
 pub use domain::{anchoring, Flow, QSolver, SphereData};
 pub use error::EngineError;
 pub use lagrangian::{Fiber, Mover, TangentField};

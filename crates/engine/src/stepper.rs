@@ -8,7 +8,10 @@
 //!
 //! In a periodic box the Q solve of step 4 also forms the spectra of the next step's active
 //! force `σ_a ∇·Q^{n+1}` from the Q spectra it computes (`docs/performance.md`), so step 2
-//! transforms only the fiber force, if any.
+//! transforms only the fiber force, if any. Those spectra are state: the step after a
+//! checkpoint needs them, so [`Stepper::carried_state`] hands them to the checkpoint and
+//! [`Stepper::set_state`] takes them back, and a resumed run is bitwise equal to an
+//! uninterrupted one. A stepper built from an initial Q forms them from Q directly.
 
 use crate::domain::{Flow, QSolver};
 use crate::lagrangian::{Fiber, Mover};
@@ -46,7 +49,7 @@ impl Suspension {
     pub fn new(grid: &Grid, params: SuspensionParams, closure: Box<dyn Closure>, solver: QSolver, q: Vec<f64>) -> Result<Self, EngineError> {
         let size = grid.size();
         if q.len() != 6 * size {
-            return Err(EngineError::Invalid(format!("Q: {} values given, expected 6 n³ = {}", q.len(), 6 * size)));
+            return Err(EngineError::Length { name: "Q", got: q.len(), expected: 6 * size, what: "6 components of n³ centres" });
         }
         let z6 = || vec![0.0; 6 * size];
         Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), t_imposed: false, work: vec![0.0; 3 * size] })
@@ -58,7 +61,7 @@ impl Suspension {
     /// fraction of a lattice of such fibers. Only for a stepper without a fiber.
     pub fn impose_tangent(&mut self, tau: [f64; 3]) -> Result<(), EngineError> {
         if !tau.iter().all(|v| v.is_finite()) {
-            return Err(EngineError::Invalid(format!("imposed tangent {tau:?} is not allowed: the components must be finite")));
+            return Err(EngineError::Parameter { name: "imposed_tangent", value: format!("{tau:?}"), allowed: "three finite numbers" });
         }
         let size = self.t.len() / 6;
         for (c, &(i, j)) in SYM_COMPONENTS.iter().enumerate() {
@@ -91,18 +94,17 @@ pub struct Stepper {
 impl Stepper {
     /// Compose a stepper. `flow` may be `None` only when nothing drives a flow.
     pub fn new(grid: Grid, dt: f64, suspension: Option<Suspension>, flow: Option<Flow>, fiber: Option<Fiber>, tracers: Option<Mover>) -> Result<Self, EngineError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(EngineError::Invalid(format!("dt = {dt} is not allowed: the time step must be positive")));
-        }
+        check_dt(dt)?;
         let drives = fiber.is_some() || suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0);
         if drives && flow.is_none() {
-            return Err(EngineError::Invalid("a scene with a fiber or an active suspension needs a flow solver".into()));
+            return Err(EngineError::Conflict("a scene with a fiber or an active suspension needs a flow solver"));
         }
         if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.t_imposed) {
-            return Err(EngineError::Invalid("an imposed tangent field replaces the fiber's: a scene has one or the other".into()));
+            return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
         let size = grid.size();
         let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false };
+        st.form_active_force()?;
         st.refresh()?;
         Ok(st)
     }
@@ -110,9 +112,18 @@ impl Stepper {
     /// Recompute what diagnostics report about the current state (the fiber's energy).
     pub fn refresh(&mut self) -> Result<(), EngineError> {
         if let Some(f) = self.fiber.as_mut() {
-            f.evaluate(self.suspension.as_ref().map(|s| s.q.as_slice()))?;
+            let q = self.suspension.as_ref().map(|s| s.q.as_slice());
+            f.evaluate(q).map_err(|e| self.at_step(e, self.step))?;
         }
         Ok(())
+    }
+
+    /// A fiber segment collapsing is the fiber blowing up: report it as such, at `step`.
+    fn at_step(&self, e: EngineError, step: u64) -> EngineError {
+        match e {
+            EngineError::Fiber(f) if f.is_numerical() => EngineError::Blowup { step, time: step as f64 * self.dt, field: "fiber" },
+            other => other,
+        }
     }
 
     pub fn grid(&self) -> &Grid {
@@ -142,6 +153,10 @@ impl Stepper {
     pub fn tracer_points(&self) -> Option<&[f64]> {
         self.tracers.as_ref().map(|t| t.x.as_slice())
     }
+    /// Cells whose centre is inside the fluid, or `None` in a periodic box.
+    pub fn inside(&self) -> Option<&[bool]> {
+        self.suspension.as_ref().and_then(|s| s.solver.inside())
+    }
     /// The face velocity of the last step (3 n³).
     pub fn velocity(&self) -> &[f64] {
         &self.u
@@ -154,11 +169,50 @@ impl Stepper {
         self.timers.take()
     }
 
+    /// Whether the step carries the active force spectra from one step to the next (a periodic
+    /// box with an active suspension).
+    fn carries_active_force(&self) -> bool {
+        matches!(self.flow, Some(Flow::Periodic(_))) && self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0 && s.solver.inside().is_none())
+    }
+
+    /// Length of [`Stepper::carried_state`]: 0 when the scene carries nothing.
+    pub fn carried_len(&self) -> usize {
+        match (&self.flow, self.carries_active_force()) {
+            (Some(Flow::Periodic(s)), true) => 2 * s.force_spectra().iter().map(Vec::len).sum::<usize>(),
+            _ => 0,
+        }
+    }
+
+    /// The state the next step needs besides Q, the fiber and the tracers: the active force
+    /// spectra, as `(re, im)` pairs of the three components in turn. Empty when the scene
+    /// carries nothing.
+    pub fn carried_state(&self) -> Vec<f64> {
+        match (&self.flow, self.carries_active_force()) {
+            (Some(Flow::Periodic(s)), true) => s.force_spectra().iter().flat_map(|c| c.iter().flat_map(|z| [z.re, z.im])).collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Form the active force spectra from the current Q, in a scene that carries them.
+    fn form_active_force(&mut self) -> Result<(), EngineError> {
+        self.active_force_formed = false;
+        if !self.carries_active_force() {
+            return Ok(());
+        }
+        let (Some(s), Some(Flow::Periodic(stokes))) = (self.suspension.as_ref(), self.flow.as_mut()) else { return Ok(()) };
+        active_force(&self.grid, &s.q, s.params.sigma_a, &mut self.force);
+        stokes.transform_force(&self.force)?;
+        self.active_force_formed = true;
+        Ok(())
+    }
+
     /// Restore an exact state (from a checkpoint): arrays must match the scene's sizes.
-    pub fn set_state(&mut self, step: u64, time: f64, q: Option<&[f64]>, fiber: Option<&[f64]>, tracers: Option<&[f64]>) -> Result<(), EngineError> {
-        fn copy(name: &str, dst: &mut [f64], src: &[f64]) -> Result<(), EngineError> {
+    /// `carried` is [`Stepper::carried_state`] of the same moment; without it (a checkpoint of
+    /// an older version) the carried state is formed from Q, equal to round-off.
+    pub fn set_state(&mut self, step: u64, time: f64, q: Option<&[f64]>, fiber: Option<&[f64]>, tracers: Option<&[f64]>, carried: Option<&[f64]>) -> Result<(), EngineError> {
+        fn copy(name: &'static str, dst: &mut [f64], src: &[f64]) -> Result<(), EngineError> {
             if dst.len() != src.len() {
-                return Err(EngineError::Invalid(format!("{name}: {} values given, the scene has {}", src.len(), dst.len())));
+                return Err(EngineError::Length { name, got: src.len(), expected: dst.len(), what: "the size of this scene's state" });
             }
             dst.copy_from_slice(src);
             Ok(())
@@ -174,17 +228,31 @@ impl Stepper {
         }
         self.step = step;
         self.time = time;
-        self.active_force_formed = false;
+        let expected = self.carried_len();
+        match carried {
+            Some(c) if c.len() != expected => {
+                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the active force spectra of this scene" });
+            }
+            Some(c) if expected > 0 => {
+                let Some(Flow::Periodic(stokes)) = self.flow.as_mut() else { unreachable!("carried_len > 0 only with a periodic flow") };
+                let mut values = c.chunks_exact(2);
+                for comp in stokes.force_spectra_mut() {
+                    for (z, v) in comp.iter_mut().zip(&mut values) {
+                        *z = activefiber_grid::Complex::new(v[0], v[1]);
+                    }
+                }
+                self.active_force_formed = true;
+            }
+            _ => self.form_active_force()?,
+        }
         self.refresh()
     }
 
     /// Advance `steps` steps; stops at the first non-finite field, naming it.
     pub fn run(&mut self, steps: u64) -> Result<(), EngineError> {
         for _ in 0..steps {
-            self.advance().map_err(|e| match e {
-                EngineError::Blowup { field, .. } => EngineError::Blowup { step: self.step + 1, time: self.time + self.dt, field },
-                other => other,
-            })?;
+            let next = self.step + 1;
+            self.advance().map_err(|e| self.at_step(e, next))?;
         }
         Ok(())
     }
@@ -211,9 +279,7 @@ impl Stepper {
                         }
                         None => &s.q,
                     };
-                    operators::tensor_divergence(&grid, src, &mut self.force);
-                    let sa = s.params.sigma_a;
-                    self.force.par_iter_mut().for_each(|v| *v *= sa);
+                    active_force(&grid, src, s.params.sigma_a, &mut self.force);
                 }),
                 _ => self.force.fill(0.0),
             }
@@ -277,6 +343,21 @@ impl Stepper {
         }
         Ok(())
     }
+}
+
+/// The time step must be positive and finite.
+pub(crate) fn check_dt(dt: f64) -> Result<(), EngineError> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(EngineError::Parameter { name: "dt", value: dt.to_string(), allowed: "a positive finite time step" })
+    }
+}
+
+/// The active force `σ_a ∇·Q` on the faces, in real space.
+fn active_force(grid: &Grid, q: &[f64], sigma_a: f64, force: &mut [f64]) {
+    operators::tensor_divergence(grid, q, force);
+    force.par_iter_mut().for_each(|v| *v *= sigma_a);
 }
 
 /// `χ Q`: Q inside the fluid region, zero outside.

@@ -73,6 +73,24 @@ impl StokesSolver {
         &mut self.spec
     }
 
+    /// The force spectra as they stand (see [`StokesSolver::force_spectra_mut`]).
+    pub fn force_spectra(&self) -> &[Vec<Complex>; 3] {
+        &self.spec
+    }
+
+    /// Write the spectra of the face force `f` (3 · n³) into the force spectra, for a later
+    /// [`StokesSolver::solve_spectral`] or [`StokesSolver::solve_adding`].
+    pub fn transform_force(&mut self, f: &[f64]) -> Result<(), GridError> {
+        let size = self.grid.size();
+        if f.len() != 3 * size {
+            return Err(GridError::Shape { name: "f", got: vec![f.len()], expected: vec![3 * size] });
+        }
+        for d in 0..3 {
+            self.fft.forward(&f[d * size..(d + 1) * size], &mut self.spec[d]);
+        }
+        Ok(())
+    }
+
     /// Finish a solve from force spectra already written into [`StokesSolver::force_spectra_mut`]
     /// (they are consumed): the same result as [`StokesSolver::solve`] of the force they
     /// transform, without the forward transforms (for callers that know the spectrum in closed

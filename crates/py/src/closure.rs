@@ -2,21 +2,11 @@
 
 use crate::arrays::{f64_array, f64_array_mut};
 use crate::call::detached;
-use crate::errors::{Kind, ToPyErr};
 use activefiber_closure::{BinghamClosure, ClosureError, MomentTable};
 use ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-
-impl ToPyErr for ClosureError {
-    fn kind(&self) -> Kind {
-        Kind::InvalidInput
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
 
 /// Check a structure-of-arrays symmetric field: shape `(6, ...)`.
 fn sym_field_shape(name: &str, shape: &[usize]) -> PyResult<()> {

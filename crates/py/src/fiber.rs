@@ -4,26 +4,12 @@
 
 use crate::arrays::{check_shape, f64_array, f64_array_mut};
 use crate::call::detached;
-use crate::errors::{Kind, ToPyErr};
 use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
 use ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use std::sync::Mutex;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-
-impl ToPyErr for FiberError {
-    fn kind(&self) -> Kind {
-        if self.is_numerical() {
-            Kind::Numerical
-        } else {
-            Kind::InvalidInput
-        }
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
 
 /// Borrow `X` of shape `(M + 1, 3)`.
 fn points<'py>(x: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {

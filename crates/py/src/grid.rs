@@ -2,22 +2,12 @@
 
 use crate::arrays::{check_shape, f64_array};
 use crate::call::detached;
-use crate::errors::{Kind, ToPyErr};
 use activefiber_grid::{Grid, GridError, HelmholtzSolver, NodeKind, StokesSolver};
 use ndarray::{Array3, Array4, ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArray3, PyArray4, PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::Mutex;
-
-impl ToPyErr for GridError {
-    fn kind(&self) -> Kind {
-        Kind::InvalidInput
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
 
 /// Parse a node-kind name, naming the argument on error.
 pub fn node_kind(kind: &str) -> PyResult<NodeKind> {

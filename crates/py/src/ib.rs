@@ -2,7 +2,6 @@
 
 use crate::arrays::{check_shape, f64_array};
 use crate::call::detached;
-use crate::errors::{Kind, ToPyErr};
 use crate::grid::PyPeriodicGrid;
 use activefiber_ib::{IbError, Placement, Spreader, KERNELS};
 use ndarray::{ArrayD, IxDyn};
@@ -10,15 +9,6 @@ use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::Mutex;
-
-impl ToPyErr for IbError {
-    fn kind(&self) -> Kind {
-        Kind::InvalidInput
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
 
 fn ib_err(e: IbError) -> PyErr {
     crate::errors::to_pyerr(e)

@@ -21,6 +21,8 @@ mod threads;
 #[pymodule]
 fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // the storage order of the six components of every symmetric tensor field
+    m.add("SYM_COMPONENTS", activefiber_grid::SYM_COMPONENTS.to_vec())?;
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;

@@ -3,7 +3,6 @@
 
 use crate::arrays::{check_shape, f64_array};
 use crate::call::detached;
-use crate::errors::{Kind, ToPyErr};
 use crate::grid::PyPeriodicGrid;
 use activefiber_sphere::{DomainOptions, FactorInfo, SphereDomain, SphereError};
 use ndarray::{Array2, Array3, Array4, ArrayD, IxDyn};
@@ -13,19 +12,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::Mutex;
-
-impl ToPyErr for SphereError {
-    fn kind(&self) -> Kind {
-        match self {
-            SphereError::Invalid { .. } | SphereError::TooLarge { .. } => Kind::InvalidInput,
-            SphereError::NotPositiveDefinite { .. } => Kind::Numerical,
-            SphereError::Cache { .. } => Kind::Engine,
-        }
-    }
-    fn message(&self) -> String {
-        self.to_string()
-    }
-}
 
 /// A sphere in a periodic box with its constrained solvers (factors built on first use).
 #[pyclass(name = "SphereDomain", module = "activefiber._engine", frozen)]

@@ -8,6 +8,8 @@ pub enum SphereError {
     NotPositiveDefinite { pivot: usize },
     #[error("the scene needs {needed} bytes for its boundary matrices, more than the {available} allowed: lower n or raise marker_spacing")]
     TooLarge { needed: u64, available: u64 },
+    #[error("interrupted while forming the boundary matrices; nothing was cached")]
+    Interrupted,
     #[error("cache file {path}: {reason}")]
     Cache { path: String, reason: String },
 }

@@ -1,0 +1,149 @@
+//! The typed description of a scene's step and the one constructor that assembles it: markers,
+//! sphere factors (through the cache), the flow and Q solvers, the fiber, the tracers and the
+//! initial state.
+//!
+//! [`StepConfig::needs_flow`] is the one rule for which solvers a scene forms: a flow solver
+//! only when something drives a flow (a fiber or an active suspension), a Q solver only with a
+//! suspension, the sphere's matrices only for the operators the scene solves. Tracers in a
+//! fluid nothing drives stay where they are and cost no solve.
+
+use crate::domain::{Flow, QSolver, SphereData};
+use crate::lagrangian::{Fiber, Mover, TangentField};
+use crate::{Closure, EngineError, Stepper, Suspension, SuspensionParams};
+use activefiber_fiber::FiberParams;
+use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
+use activefiber_ib::Kernel;
+use activefiber_sphere::{factor_key, mobility_factor, scene_markers, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, FactorCache, FactorInfo, Markers, Operator};
+
+/// Where the fluid lives.
+pub enum DomainConfig {
+    /// The periodic box of the grid.
+    Periodic,
+    /// A no-slip sphere centred in the box, with its markers and solver options, and the
+    /// anchoring strength `ν` of Q at the wall (`docs/model.md`, anchoring).
+    Sphere { options: DomainOptions, nu: f64 },
+}
+
+/// The active suspension: parameters, closure, initial Q (`6 n³`, structure of arrays).
+pub struct SuspensionConfig {
+    pub params: SuspensionParams,
+    pub closure: Box<dyn Closure>,
+    pub q0: Vec<f64>,
+    /// Hold `T = ττ` fixed instead of forming it from a fiber (a scene without a fiber).
+    pub imposed_tangent: Option<[f64; 3]>,
+}
+
+/// The elastic fiber: parameters (`beta` is taken from the suspension), initial points
+/// (`3 (M + 1)`), how its tangents enter the suspension, and its hydrodynamic radius.
+pub struct FiberConfig {
+    pub params: FiberParams,
+    pub points: Vec<f64>,
+    pub tangent_field: TangentField,
+    pub r_h: f64,
+}
+
+/// Everything the step of one scene needs.
+pub struct StepConfig {
+    pub grid: Grid,
+    pub dt: f64,
+    pub kernel: &'static dyn Kernel,
+    pub domain: DomainConfig,
+    pub suspension: Option<SuspensionConfig>,
+    pub fiber: Option<FiberConfig>,
+    /// Passive tracer points (`3 T`).
+    pub tracers: Option<Vec<f64>>,
+}
+
+/// A sphere factor the build formed or loaded: which operator, and how.
+pub struct BuiltFactor {
+    pub operator: &'static str,
+    pub info: FactorInfo,
+}
+
+impl StepConfig {
+    /// Whether anything drives a flow: a fiber or an active suspension.
+    pub fn needs_flow(&self) -> bool {
+        self.fiber.is_some() || self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0)
+    }
+
+    /// Assemble the stepper. Long for a sphere scene whose factors are not cached (the dense
+    /// mobility matrices are formed and factored here); returns the factors' details.
+    pub fn build(self) -> Result<(Stepper, Vec<BuiltFactor>), EngineError> {
+        let needs_flow = self.needs_flow();
+        let StepConfig { grid, dt, kernel, domain, suspension, fiber, tracers } = self;
+        // the checks Stepper::new repeats, here before any matrix is formed
+        crate::stepper::check_dt(dt)?;
+        if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.imposed_tangent.is_some()) {
+            return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
+        }
+        let mut factors = Vec::new();
+        let sphere = match &domain {
+            DomainConfig::Periodic => None,
+            DomainConfig::Sphere { options, nu } => {
+                let markers = scene_markers(&grid, kernel, options)?;
+                let cache = options.cache_dir.as_ref().map(FactorCache::new);
+                Some(SphereParts { options, nu: *nu, markers, cache })
+            }
+        };
+        let flow = match (&sphere, needs_flow) {
+            (_, false) => None,
+            (None, true) => Some(Flow::Periodic(StokesSolver::new(grid))),
+            (Some(sp), true) => {
+                let factor = sp.factor(grid, kernel, Operator::Stokes, "stokes", &mut factors)?;
+                Some(Flow::Sphere(Box::new(ConstrainedStokes::new(grid, kernel, &sp.markers, factor)?)))
+            }
+        };
+        let beta = suspension.as_ref().map_or(0.0, |s| s.params.beta);
+        let suspension = match suspension {
+            None => None,
+            Some(SuspensionConfig { params, closure, mut q0, imposed_tangent }) => {
+                if q0.len() != 6 * grid.size() {
+                    return Err(EngineError::Length { name: "Q", got: q0.len(), expected: 6 * grid.size(), what: "6 components of n³ centres" });
+                }
+                let kappa = params.d_t * dt;
+                let solver = match &sphere {
+                    None => QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa },
+                    Some(sp) => {
+                        let factor = sp.factor(grid, kernel, Operator::Helmholtz { kappa }, "helmholtz", &mut factors)?;
+                        let data = SphereData::new(&grid, sp.options.radius, sp.nu, &sp.markers.normals);
+                        data.anchor_exterior(&mut q0);
+                        QSolver::Sphere { solver: Box::new(ConstrainedHelmholtz::new(grid, kernel, &sp.markers, kappa, factor)?), data }
+                    }
+                };
+                let mut s = Suspension::new(&grid, params, closure, solver, q0)?;
+                if let Some(tau) = imposed_tangent {
+                    s.impose_tangent(tau)?;
+                }
+                Some(s)
+            }
+        };
+        let fiber = match fiber {
+            None => None,
+            Some(FiberConfig { mut params, points, tangent_field, r_h }) => {
+                params.beta = beta;
+                Some(Fiber::new(grid, kernel, params, points, tangent_field, r_h)?)
+            }
+        };
+        let tracers = tracers.map(|x| Mover::new(grid, kernel, x)).transpose()?;
+        let stepper = Stepper::new(grid, dt, suspension, flow, fiber, tracers)?;
+        Ok((stepper, factors))
+    }
+}
+
+/// The sphere's markers and factor cache, shared by its two operators.
+struct SphereParts<'a> {
+    options: &'a DomainOptions,
+    nu: f64,
+    markers: Markers,
+    cache: Option<FactorCache>,
+}
+
+impl SphereParts<'_> {
+    fn factor(&self, grid: Grid, kernel: &'static dyn Kernel, op: Operator, name: &'static str, built: &mut Vec<BuiltFactor>) -> Result<activefiber_sphere::SpdFactor, EngineError> {
+        let tikhonov = self.options.tikhonov;
+        let key = self.cache.as_ref().map(|c| (c, factor_key(&grid, kernel, &self.markers, op, tikhonov)));
+        let (factor, info) = mobility_factor(grid, kernel, &self.markers, op, tikhonov, key)?;
+        built.push(BuiltFactor { operator: name, info });
+        Ok(factor)
+    }
+}

@@ -1,0 +1,98 @@
+//! The scene's step assembled from its typed configuration: which solvers it forms, and a
+//! periodic run resumed from a checkpoint that equals the uninterrupted one bit for bit.
+
+mod common;
+
+use activefiber_engine::{DomainConfig, EngineError, FiberConfig, StepConfig, SuspensionConfig, SuspensionParams, TangentField};
+use activefiber_fiber::FiberParams;
+use activefiber_grid::Grid;
+use activefiber_ib::kernel;
+use common::IsotropicClosure;
+
+const N: usize = 16;
+
+/// `I/3` plus a smooth deterministic traceless perturbation of amplitude `amp`.
+fn perturbed_q(grid: &Grid, amp: f64) -> Vec<f64> {
+    let size = grid.size();
+    let mut q = vec![0.0; 6 * size];
+    for p in 0..size {
+        let (i, j, k) = (p / (N * N), (p / N) % N, p % N);
+        let x = std::f64::consts::TAU * (i as f64 / N as f64);
+        let y = std::f64::consts::TAU * (j as f64 / N as f64);
+        let z = std::f64::consts::TAU * (k as f64 / N as f64);
+        let (a, b) = (amp * (x + 2.0 * y).sin(), amp * (y - z).cos());
+        q[p] = 1.0 / 3.0 + a;
+        q[3 * size + p] = 1.0 / 3.0 - a + b;
+        q[5 * size + p] = 1.0 / 3.0 - b;
+        q[size + p] = 0.5 * a;
+        q[4 * size + p] = 0.3 * b;
+    }
+    q
+}
+
+fn helix(ds: f64, m: usize) -> Vec<f64> {
+    (0..=m).flat_map(|s| {
+        let t = s as f64 * ds;
+        [0.6 * (t / 0.6).cos(), 0.6 * (t / 0.6).sin(), 0.25 * t - 0.5]
+    })
+    .collect()
+}
+
+fn config(grid: Grid, sigma_a: f64, with_fiber: bool, tracers: Option<Vec<f64>>) -> StepConfig {
+    let ds = 0.5 * grid.h();
+    StepConfig {
+        grid,
+        dt: 0.002,
+        kernel: kernel("bkp6").unwrap(),
+        domain: DomainConfig::Periodic,
+        suspension: Some(SuspensionConfig { params: SuspensionParams { sigma_a, d_t: 5e-3, d_r: 1e-3, beta: 0.3 }, closure: Box::new(IsotropicClosure), q0: perturbed_q(&grid, 0.05), imposed_tangent: None }),
+        fiber: with_fiber.then(|| FiberConfig { params: FiberParams { e: 1e-3, k: 1.0, beta: 0.0, ds }, points: helix(ds, 30), tangent_field: TangentField::Vector, r_h: 1.4685 * grid.h() }),
+        tracers,
+    }
+}
+
+#[test]
+fn tracers_in_a_passive_suspension_get_no_flow_solver_and_stay_put() {
+    let grid = Grid::new(N, 2.0).unwrap();
+    let x0 = vec![0.1, -0.2, 0.3, 0.5, 0.5, -0.4];
+    let cfg = config(grid, 0.0, false, Some(x0.clone()));
+    assert!(!cfg.needs_flow());
+    let (mut st, factors) = cfg.build().unwrap();
+    assert!(factors.is_empty());
+    st.run(5).unwrap();
+    assert_eq!(st.tracer_points().unwrap(), x0.as_slice());
+    assert!(st.velocity().iter().all(|&v| v == 0.0));
+}
+
+#[test]
+fn a_periodic_run_resumed_with_its_carried_state_is_bitwise_the_uninterrupted_one() {
+    for with_fiber in [false, true] {
+        let grid = Grid::new(N, 2.0).unwrap();
+        let (mut full, _) = config(grid, -1.0, with_fiber, None).build().unwrap();
+        full.run(6).unwrap();
+        let (mut first, _) = config(grid, -1.0, with_fiber, None).build().unwrap();
+        first.run(3).unwrap();
+        let (q, x, carried) = (first.q().unwrap().to_vec(), first.fiber_points().map(<[f64]>::to_vec), first.carried_state());
+        assert_eq!(carried.len(), 2 * 3 * N * N * (N / 2 + 1), "three complex spectra of n·n·(n/2 + 1) modes");
+        let (mut resumed, _) = config(grid, -1.0, with_fiber, None).build().unwrap();
+        resumed.set_state(3, first.time(), Some(&q), x.as_deref(), None, Some(&carried)).unwrap();
+        resumed.run(3).unwrap();
+        assert_eq!(resumed.q().unwrap(), full.q().unwrap(), "Q differs after resuming (fiber: {with_fiber})");
+        assert_eq!(resumed.fiber_points(), full.fiber_points());
+        // the state changed meaningfully
+        let q0 = perturbed_q(&grid, 0.05);
+        assert!(full.q().unwrap().iter().zip(&q0).any(|(a, b)| (a - b).abs() > 1e-6));
+    }
+}
+
+#[test]
+fn an_imposed_tangent_with_a_fiber_is_refused_before_anything_is_built() {
+    let grid = Grid::new(N, 2.0).unwrap();
+    let mut cfg = config(grid, -1.0, true, None);
+    cfg.suspension.as_mut().unwrap().imposed_tangent = Some([0.0, 0.0, 1.0]);
+    assert!(matches!(cfg.build(), Err(EngineError::Conflict(_))));
+    let bad_dt = StepConfig { dt: -1.0, ..config(grid, -1.0, false, None) };
+    assert!(matches!(bad_dt.build(), Err(EngineError::Parameter { name: "dt", .. })));
+    let short_q = StepConfig { suspension: Some(SuspensionConfig { q0: vec![0.0; 7], ..config(grid, -1.0, false, None).suspension.unwrap() }), ..config(grid, -1.0, false, None) };
+    assert!(matches!(short_q.build(), Err(EngineError::Length { name: "Q", got: 7, .. })));
+}
