@@ -197,8 +197,9 @@ def main():
         "a stand-in for the IB mobility S*L⁻¹S of the 6-point kernel, which lives in the `ib` crate. "
         "Δt* = 2/λ_max(M·H) for a gently bent fiber of 49 points; the growth columns are the "
         "amplification of a 1e-7 perturbation after 400 steps at 0.9 Δt* and 1.1 Δt* (< 1: decays; ≫ 1: "
-        "grows). Stretching rows use K = 10, E = 0; bending rows E = 1e-4, K = 0. The reported IB limits "
-        "(DESIGN.md 2.5, `fiber.euler_time_step_limit`) are Δt < 140 h²/K and Δt < 70 h⁴/E.\n\n"
+        "grows). Stretching rows use K = 10, E = 0; bending rows E = 1e-4, K = 0. The published IB limits "
+        "are Δt < 140 h²/K and Δt < 70 h⁴/E (docs/model.md §2.9; the coupled step's own stretching "
+        "threshold is lower, benchmarks/results/fiber_dt.md).\n\n"
     )
     text += table(["mode", "Δs", "Δt*", "C = Δt* K/h² or Δt* E/h⁴ (RPY)", "C reported (IB)", "growth at 0.9Δt*",
                    "growth at 1.1Δt*"],

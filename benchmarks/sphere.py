@@ -1,5 +1,5 @@
 """Spherical confinement benchmark: accuracy, conditioning, slip, formation cost and solve time
-of the constrained Stokes and Helmholtz solves (DESIGN.md 2.3, issue 4).
+of the constrained Stokes and Helmholtz solves (docs/model.md §2.6, docs/sphere.md).
 
 Run: ``python benchmarks/sphere.py [--n 32 48 64] [--part inset spacing timing]``. Each
 measured row is appended to ``benchmarks/results/sphere_runs.jsonl`` (so the heavy n = 64 rows

@@ -1,7 +1,7 @@
 """The discrete fiber: energy, exact forces, tangents, initial conformations and their relaxation.
 
 The fiber is ``M + 1`` points ``X`` of shape ``(M + 1, 3)`` (``M`` segments of rest length ``ds``).
-Its discrete energy (dimensionless, DESIGN.md section 1, corrections 2 and 3) is
+Its discrete energy (dimensionless; docs/model.md §2.4, corrections 2 and 3) is
 
     ℰ_h = (E/(2 ds³)) Σ_{k=1}^{M-1} |X_{k+1} - 2X_k + X_{k-1}|²
         + (K ds/2) Σ_m (|D_m| - 1)²  -  (β ds/2) Σ_m Q_m : τ̂_m τ̂_m,
@@ -350,11 +350,11 @@ def n_segments(length: float, ds: float) -> int:
 
 
 def euler_time_step_limit(h: float, K: float, E: float, kernel: str = "bkp6") -> dict:
-    """Forward-Euler time-step limits of the IB-advected fiber (DESIGN.md 2.5).
+    """Forward-Euler time-step limits of the IB-advected fiber (docs/model.md §2.9).
 
-    Linear-stability limits for the 6-point kernel: ``Δt < 50 h²/K`` (stretching; measured in the coupled step up to n = 64, the published 140 is too permissive here) and
-    ``Δt < 70 h⁴/E`` (bending), nearly independent of ``ds`` in ``[h/2, h]``. A zero modulus gives
-    ``inf``.
+    Linear-stability limits for the 6-point kernel: ``Δt < 50 h²/K`` (stretching; measured in the
+    coupled step up to n = 64, the published 140 is too permissive here) and ``Δt < 70 h⁴/E``
+    (bending), nearly independent of ``ds`` in ``[h/2, h]``. A zero modulus gives ``inf``.
 
     Returns
     -------

@@ -137,7 +137,7 @@ DEFAULT_MARKER_INSET_H = -0.45
 class SphereDomain:
     """The sphere ``|x| < radius`` in a periodic grid: no-slip Stokes and Dirichlet screened
     Poisson solves with the boundary conditions imposed at immersed-boundary markers by Lagrange
-    multipliers (Schur complement, DESIGN.md 2.3). Plain IB: first order near the wall.
+    multipliers (Schur complement, docs/model.md §2.6). Plain IB: first order near the wall.
 
     The mobility matrices are formed and Cholesky-factored on first use (Stokes: ``3Nb × 3Nb``;
     Helmholtz: ``Nb × Nb``, one per κ shared by all fields), and cached on disk when

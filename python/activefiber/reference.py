@@ -1,8 +1,9 @@
 """A straightforward NumPy implementation of the periodic suspension step.
 
-The same discretization as the engine (MAC grid, DESIGN.md 2.5) written array-at-a-time with
-``numpy.roll``: the independent check of the engine's step in the tests and the baseline of
-``benchmarks/step.py``. Not for production: it allocates freely and runs on one core.
+The same discretization as the engine (MAC grid, docs/model.md §2.1 and §2.5) written
+array-at-a-time with ``numpy.roll``: the independent check of the engine's step in the tests and
+the baseline of ``benchmarks/step.py``. Not for production: it allocates freely and runs on one
+core.
 """
 
 from __future__ import annotations

@@ -22,12 +22,12 @@ from typing import Any
 from .errors import SceneError
 
 # Linear-stability limits of forward Euler for the fiber with the 6-point kernel:
-# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E. DESIGN.md 2.5 reports 140 for stretching. In
-# the coupled step (the paper's sphere scene, ds = h/2) the threshold in units of h²/K falls with
-# n: stable at 82 and unstable at 102 at n = 40; stable at 45, unstable at 72 at n = 48; stable at
-# 53 (stretch up to 0.42, close to the margin), unstable at 71 at n = 64 (the fiber blows up within
-# 30 steps; benchmarks/results/fiber_dt.md). 50 is used (the same
-# constant as activefiber_fiber::BKP6_STRETCH); beyond n = 64 check a short run first.
+# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E (docs/model.md §2.9). 140 is published for
+# stretching. In the coupled step (the paper's sphere scene, ds = h/2) the threshold in units of
+# h²/K falls with n: stable at 82 and unstable at 102 at n = 40; stable at 45, unstable at 72 at
+# n = 48; stable at 53 (stretch up to 0.42, close to the margin), unstable at 71 at n = 64 (the
+# fiber blows up within 30 steps; benchmarks/results/fiber_dt.md). 50 is used (the same constant
+# as activefiber_fiber::BKP6_STRETCH); beyond n = 64 check a short run first.
 STRETCH_LIMIT = 50.0
 BEND_LIMIT = 70.0
 #: The most steps a run may take (t_end / dt): beyond it the step count is no longer exact in the

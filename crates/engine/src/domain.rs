@@ -1,6 +1,6 @@
 //! Where the fluid lives: the periodic box, or the sphere with no slip and anchored Q.
 //!
-//! The sphere's exterior is kept inert (DESIGN.md 2.3): no active stress outside (the active
+//! The sphere's exterior is kept inert (docs/model.md §2.7): no active stress outside (the active
 //! stress is computed from `χ Q` with χ the indicator of the ball), and the explicit Q right
 //! side outside is replaced by the boundary value extended radially, `Q_b(x/|x|)`, so Q outside
 //! relaxes to the anchoring and the field is continuous across the wall.
@@ -10,7 +10,7 @@ use activefiber_grid::{Grid, HelmholtzSolver, NodeKind, StokesSolver, SYM_COMPON
 use activefiber_sphere::{ConstrainedHelmholtz, ConstrainedStokes};
 use rayon::prelude::*;
 
-/// `Q_b = ν nn + ((1 - ν)/2)(I - nn)` (DESIGN.md correction 1: trace 1) in the 6-component order.
+/// `Q_b = ν nn + ((1 - ν)/2)(I - nn)` (docs/model.md, correction 1: trace 1) in the 6-component order.
 pub fn anchoring(nu: f64, n: [f64; 3]) -> [f64; 6] {
     std::array::from_fn(|c| {
         let (i, j) = SYM_COMPONENTS[c];

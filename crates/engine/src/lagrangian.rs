@@ -10,7 +10,7 @@ fn ib_err(e: impl std::fmt::Display) -> EngineError {
     EngineError::Invalid(e.to_string())
 }
 
-/// How the fiber's tangents enter the suspension (DESIGN.md 2.4).
+/// How the fiber's tangents enter the suspension (docs/model.md §1.5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TangentField {
     /// The paper's `τ = π r_h² S[τ̂ Δs]`, then `ττ`.
@@ -114,7 +114,8 @@ impl Fiber {
         Ok(())
     }
 
-    /// Step 1 of DESIGN.md 2.5: [`Fiber::evaluate`], then spread the forces into `force` (added).
+    /// Step 1 of the time step (docs/model.md §2.5): [`Fiber::evaluate`], then spread the
+    /// forces into `force` (added).
     pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
         self.evaluate(q)?;
         self.mover.spreader().spread_add(&self.forces, 3, None, force).map_err(ib_err)

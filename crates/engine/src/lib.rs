@@ -1,4 +1,4 @@
-//! The time step of activefiber (DESIGN.md 2.5), composed from the components a scene uses.
+//! The time step of activefiber (docs/model.md §2.5), composed from the components a scene uses.
 //!
 //! Owns: the order of operations of the first-order IMEX step, the pointwise right side of the
 //! Q equation, the inert exterior of the sphere, per-phase timers and blow-up detection. Uses

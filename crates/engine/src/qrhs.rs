@@ -1,4 +1,4 @@
-//! The explicit part `H^n` of the Q step (DESIGN.md 2.5), point by point at cell centres.
+//! The explicit part `H^n` of the Q step (docs/model.md §2.5), point by point at cell centres.
 
 use activefiber_grid::SYM_COMPONENTS;
 use rayon::prelude::*;

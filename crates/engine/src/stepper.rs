@@ -1,5 +1,5 @@
 //! The stepper: the scene's components, their buffers, and the order of one step
-//! (DESIGN.md 2.5):
+//! (docs/model.md §2.5):
 //!
 //! 1. fiber: Q at the segment midpoints, forces `F^n` spread to the faces, tangent field `T^n`;
 //! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip);

@@ -1,5 +1,6 @@
 //! End to end in a periodic box: an isotropic suspension perturbed by a shear mode grows (or
-//! decays) at the linear rate `-σ_a/5 - 6 D_R - D_T k²` (DESIGN.md 2.7, correction 4).
+//! decays) at the linear rate `-σ_a/5 - 6 D_R - D_T k²` (docs/model.md, correction 4;
+//! docs/stability.md §3).
 //!
 //! The closure here is the isotropic fourth moment `(δδ+δδ+δδ)/15`: the linearization about
 //! Q = I/3 only sees `S_B(I/3)` because `S_B(Q):E` is already first order in E, so the linear

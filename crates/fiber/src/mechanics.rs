@@ -3,7 +3,7 @@
 use crate::{n_points, FiberError, CHUNK};
 use rayon::prelude::*;
 
-/// Moduli and spacing of the fiber (dimensionless, as in DESIGN.md section 1).
+/// Moduli and spacing of the fiber (dimensionless, as in docs/model.md §1.4).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FiberParams {
     /// Bending modulus `E >= 0`.

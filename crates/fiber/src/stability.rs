@@ -1,4 +1,4 @@
-//! Explicit-Euler time-step limit of a fiber advected by the IB velocity (DESIGN.md 2.5).
+//! Explicit-Euler time-step limit of a fiber advected by the IB velocity (docs/model.md §2.9).
 //!
 //! The fiber moves with `∂X/∂t = S*[u]`, `u` the Stokes response to `S[F]`, so its stiffest modes
 //! relax at rates set by the regularized mobility, of order `K/h²` (stretching) and `E/h⁴`
@@ -24,8 +24,8 @@ impl EulerLimit {
 /// Measured in the coupled step (the paper's sphere scene, Δs = h/2, bkp6), the threshold in
 /// units of h²/K falls with n: stable at 82 and unstable at 102 at n = 40, stable at 45 and
 /// unstable at 72 at n = 48, stable at 53 and unstable at 71 at n = 64 (the fiber blows up
-/// within 30 steps). The published 140 (DESIGN.md 2.5) holds for a free-space mobility, not for
-/// this scheme, so the limit used is 50.
+/// within 30 steps; benchmarks/results/fiber_dt.md). The published 140 holds for a free-space
+/// mobility, not for this scheme, so the limit used is 50 (docs/model.md §2.9).
 pub const BKP6_STRETCH: f64 = 50.0;
 /// Bending constant of the 6-point kernel limit `Δt < C_E h⁴/E`.
 pub const BKP6_BEND: f64 = 70.0;

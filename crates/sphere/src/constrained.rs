@@ -1,4 +1,4 @@
-//! Constrained solves through the Schur complement (DESIGN.md 2.3):
+//! Constrained solves through the Schur complement (docs/model.md §2.6, docs/sphere.md):
 //!
 //! ```text
 //! [ L  B ] [u]   [f]        (B* L⁻¹ B) Λ = B* L⁻¹ f - b,    L u = f - B Λ

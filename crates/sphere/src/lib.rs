@@ -1,4 +1,4 @@
-//! Spherical confinement (DESIGN.md 2.3): markers on the sphere, the mobility matrices
+//! Spherical confinement (docs/model.md §2.6): markers on the sphere, the mobility matrices
 //! `B* L⁻¹ B` of the Stokes and screened-Poisson operators, their Cholesky factors (faer) and
 //! an on-disk cache of them, and the constrained solves through the Schur complement.
 //!
@@ -6,8 +6,8 @@
 //! periodic solves and `ib` for boundary spreading and interpolation; must not know about the
 //! fiber, the closure or the time step.
 //!
-//! A separate crate from `ib` (which DESIGN.md's sketch folds it into) because it is a
-//! different concern with a heavy dependency (faer) that the kernels do not need.
+//! A separate crate from `ib` because it is a different concern with a heavy dependency (faer)
+//! that the kernels do not need.
 
 mod cache;
 mod constrained;

@@ -1,4 +1,5 @@
-//! Constrained solves in the sphere against analytic interior solutions (DESIGN.md 2.3, 5).
+//! Constrained solves in the sphere against analytic interior solutions (docs/model.md §2.6,
+//! docs/verification.md).
 
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{kernel, Placement, Spreader};
