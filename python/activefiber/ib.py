@@ -7,7 +7,7 @@ Conventions (lengths in the box's units, ``h`` the grid spacing)::
     S*[u](X)      = Σ_x u(x) δ_h(x - X) h³
     <S Φ, u>_grid h³ = <Φ, S* u>                  (exact: the same weights both ways)
 
-Kernels: ``"bkp6"`` (default), the 6-point C³ kernel of Bao, Kaiser & Peskin (J. Comput. Phys.
+Kernels: ``"bkp6"`` (default), the 6-point C³ kernel of Bao, Kaye & Peskin (J. Comput. Phys.
 2016), and ``"peskin4"``, the classic 4-point Peskin kernel. Node kinds: ``"center"``,
 ``"face_x"``, ``"face_y"``, ``"face_z"`` (every component on those nodes) and ``"faces"`` (a
 vector with component ``d`` on the faces normal to ``d``, as forces and velocities are stored).

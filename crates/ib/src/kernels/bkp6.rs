@@ -1,4 +1,4 @@
-//! The 6-point C³ kernel of Bao, Kaiser & Peskin (J. Comput. Phys. 2016), derived here from its
+//! The 6-point C³ kernel of Bao, Kaye & Peskin (J. Comput. Phys. 2016), derived here from its
 //! defining conditions rather than copied.
 //!
 //! For a fractional shift `t`, the weights `w_k = φ(t + 2 - k)`, `k = 0..6`, satisfy five linear
