@@ -6,7 +6,7 @@ use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, Fibe
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{Kernel, Placement, Spreader};
 
-/// How the fiber's tangents enter the suspension (DESIGN.md 2.4).
+/// How the fiber's tangents enter the suspension (docs/model.md §1.5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TangentField {
     /// The paper's `τ = π r_h² S[τ̂ Δs]`, then `ττ`.
@@ -104,7 +104,8 @@ impl Fiber {
         Ok(())
     }
 
-    /// Step 1 of DESIGN.md 2.5: [`Fiber::evaluate`], then spread the forces into `force` (added).
+    /// Step 1 of the time step (docs/model.md §2.5): [`Fiber::evaluate`], then spread the
+    /// forces into `force` (added).
     pub fn forces(&mut self, q: Option<&[f64]>, force: &mut [f64]) -> Result<(), EngineError> {
         self.evaluate(q)?;
         Ok(self.mover.spreader().spread_add(&self.forces, 3, None, force)?)
