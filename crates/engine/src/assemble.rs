@@ -20,7 +20,7 @@ pub enum DomainConfig {
     /// The periodic box of the grid.
     Periodic,
     /// A no-slip sphere centred in the box, with its markers and solver options, and the
-    /// anchoring strength `ν` of Q at the wall (`docs/model.md`, anchoring).
+    /// anchoring strength `ν` of Q at the wall (`docs/model.md` §1.6).
     Sphere { options: DomainOptions, nu: f64 },
 }
 
