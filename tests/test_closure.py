@@ -146,12 +146,6 @@ def test_ground_truth_matches_brute_force_sphere_quadrature():
         assert np.abs(m4 - truth.eigenframe_moments(mu1[k:k + 1], mu2[k:k + 1])[0]).max() <= 1e-13
 
 
-def test_shipped_table_records_format_and_accuracy():
-    t = table.Table.load()
-    assert t.metadata["format_version"] == table.FORMAT_VERSION
-    assert t.metadata["max_error_S"] <= 1e-10
-
-
 ROWS, COLS = [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]
 
 

@@ -196,6 +196,9 @@ def test_fiber_length_gives_the_volume_fraction():
 
 
 def test_euler_time_step_limit_of_six_point_kernel():
+    # The binding and its validation only: these restate the constants. That the limit is the
+    # coupled step's is tested by running it at 0.8x and past it in
+    # crates/engine/tests/time_step_limit.rs.
     h = 2.4 / 64
     lim = fiber.euler_time_step_limit(h, K=10.0, E=1e-4)
     assert lim["stretching"] == pytest.approx(50 * h**2 / 10, rel=1e-14)

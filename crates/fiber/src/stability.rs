@@ -5,6 +5,7 @@
 //! (bending). The constants are the reported linear-stability limits of forward Euler with the
 //! 6-point kernel (`bkp6`), nearly independent of `Δs` between `h/2` and `h`:
 //! `Δt < 50 h²/K` (measured, see `BKP6_STRETCH`; 140 is published) and `Δt < 70 h⁴/E`.
+//! `crates/engine/tests/time_step_limit.rs` runs the coupled step at 0.8× and past the limit.
 
 /// Forward-Euler limits in simulation time units; a modulus of zero gives `f64::INFINITY`.
 #[derive(Clone, Copy, Debug, PartialEq)]

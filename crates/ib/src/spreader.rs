@@ -215,7 +215,9 @@ impl Spreader {
                         let t = (u - base).min(1.0 - f64::EPSILON);
                         let slot = set * 3 + a;
                         kernel.weights(t, &mut w[slot * p..(slot + 1) * p]);
-                        first[slot] = wrap(base as i64 - (s as i64 - 1), n) as u32;
+                        // Saturating: a coordinate beyond the i64 range (a fiber blowing up,
+                        // before it turns non-finite) must not overflow.
+                        first[slot] = wrap((base as i64).saturating_sub(s as i64 - 1), n) as u32;
                     }
                 }
             });

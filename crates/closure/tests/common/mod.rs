@@ -1,0 +1,3 @@
+//! Shared by the closure crate's integration tests.
+
+pub mod npz;

@@ -1,0 +1,170 @@
+//! The fiber's explicit time-step limit (`activefiber_fiber::euler_time_step_limit`, which scenes
+//! are validated against) in the real coupled step: a passive fiber in a periodic Stokes fluid
+//! (n = 16, bkp6), `X ← X + Δt S*[L⁻¹ S[F(X)]](X)`, run at a fraction of the limit.
+//!
+//! Expectations, independent of the limit's constants: the step is forward Euler on the gradient
+//! flow `dX/dt = -M ∇E(X)` with the symmetric positive semi-definite mobility `M = S* L⁻¹ S`, so
+//! below its linear-stability threshold every step lowers the energy and the fiber relaxes; past
+//! it the stiffest mode is amplified every step, grows exponentially until the coordinates
+//! overflow, and the engine stops with `EngineError::Blowup` naming the field.
+//!
+//! The stretching threshold depends on how densely the fiber packs: strands within a kernel
+//! width of each other move together, which raises the mobility of the stiffest mode. Measured
+//! (one-off scan of this file's scenes, Δs = h/2, K = 1, E = 1e-4; not a committed table):
+//! - a coil of radius 2h with turns h/2 apart: stable (energy falling at every step) over 1000
+//!   steps at 0.8× and 300 at 1.2× the limit; blow-up at step 174 at 2×, 28 at 3×, 26 at 4×
+//!   (Δs = h: 69, 32, 39). A coil of radius 3h blows up at 1.2× (step 294), one of radius 1.5h
+//!   with turns h/4 apart already at 1.0× (step 91); all are stable at 0.8×. With the limit's
+//!   constant changed to 100 or to 15, the coil test below fails;
+//! - an open arc (no strands nearby): stable up to 3×, blow-up at step 246 at 5×, 27 at 8×.
+//!
+//! So the limit's stretching constant (50, measured in the paper's sphere scene at n = 48–64,
+//! where the long fiber packs densely) is what a dense coil needs, and about 3× conservative for
+//! an isolated fiber. Bending-limited (open arc, K = 1e-2, E = 1e-2): stable at 0.8× and 2×,
+//! blow-up at step 18 at 4× and 14 at 8×.
+
+use activefiber_engine::{EngineError, Fiber, Flow, Stepper, TangentField};
+use activefiber_fiber::{euler_time_step_limit, stretch_stats, FiberParams};
+use activefiber_grid::{Grid, StokesSolver};
+use activefiber_ib::kernel;
+
+/// Pseudo-random perturbation of 1e-6 h on every coordinate, so that every mode, the unstable
+/// ones included, starts from a known amplitude rather than from round-off.
+fn perturb(x: Vec<f64>, h: f64) -> Vec<f64> {
+    let mut seed = 1u64;
+    x.into_iter()
+        .map(|v| {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            v + 1e-6 * h * ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+        })
+        .collect()
+}
+
+/// A bent planar fiber (an arc of radius 0.4) of `m` segments of length `ds`, stretched by 2%.
+fn arc(m: usize, ds: f64, h: f64) -> Vec<f64> {
+    let radius = 0.4;
+    let x = (0..=m).flat_map(|i| {
+        let th = (i as f64 - 0.5 * m as f64) * ds / radius;
+        [1.02 * radius * th.sin(), 1.02 * (radius * (1.0 - th.cos()) - 0.3), 0.102]
+    });
+    perturb(x.collect(), h)
+}
+
+/// A coil of radius 2h whose turns are h/2 apart (the strands of neighbouring turns well inside
+/// one kernel width), `m` segments of length `ds`, stretched by 2%.
+fn coil(m: usize, ds: f64, h: f64) -> Vec<f64> {
+    use std::f64::consts::TAU;
+    let (radius, pitch) = (2.0 * h, 0.5 * h);
+    let turn = ((TAU * radius).powi(2) + pitch * pitch).sqrt();
+    let x = (0..=m).flat_map(|i| {
+        let th = TAU * (i as f64 - 0.5 * m as f64) * ds / turn;
+        [1.02 * radius * th.cos(), 1.02 * radius * th.sin(), 1.02 * pitch * th / TAU]
+    });
+    perturb(x.collect(), h)
+}
+
+struct Outcome {
+    /// `Some((step, field, message))` if the run stopped with a blow-up.
+    blowup: Option<(u64, &'static str, String)>,
+    /// `max |stretch|` (`|X_s| - 1`): largest over the steps that completed, initial and last.
+    max_stretch: f64,
+    initial_stretch: f64,
+    final_stretch: f64,
+    /// Steps whose energy exceeded the previous step's, and the first and last energies.
+    energy_rises: usize,
+    energies: (f64, f64),
+}
+
+/// Run the fiber-only periodic scene (n = 16, box 2, h = 1/8) with the fiber `shape(m, ds, h)`
+/// at `fraction` of the Euler limit for at most `steps` steps.
+fn run(shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds_over_h: f64, segments: usize, steps: u64) -> Outcome {
+    let grid = Grid::new(16, 2.0).unwrap();
+    let h = grid.h();
+    let params = FiberParams { e, k, beta: 0.0, ds: ds_over_h * h };
+    let x = shape(segments, params.ds, h);
+    let st0 = stretch_stats(&x, params.ds).unwrap();
+    let initial_stretch = st0.max.abs().max(st0.min.abs());
+    let fiber = Fiber::new(grid, kernel("bkp6").unwrap(), params, x, TangentField::Vector, 1.4685 * h).unwrap();
+    let dt = fraction * euler_time_step_limit(h, k, e).dt();
+    let mut st = Stepper::new(grid, dt, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap();
+    let mut out = Outcome { blowup: None, max_stretch: 0.0, initial_stretch, final_stretch: initial_stretch, energy_rises: 0, energies: (f64::NAN, f64::NAN) };
+    let mut previous = f64::INFINITY;
+    for _ in 0..steps {
+        match st.run(1) {
+            Ok(()) => {}
+            Err(err @ EngineError::Blowup { .. }) => {
+                let EngineError::Blowup { step, field, .. } = err else { unreachable!() };
+                out.blowup = Some((step, field, err.to_string()));
+                return out;
+            }
+            Err(err) => panic!("unexpected error: {err}"),
+        }
+        let fiber = st.fiber().unwrap();
+        let energy = fiber.energy().total();
+        out.energy_rises += (energy > previous) as usize;
+        previous = energy;
+        if out.energies.0.is_nan() {
+            out.energies.0 = energy;
+        }
+        out.energies.1 = energy;
+        let s = fiber.stretch().unwrap();
+        out.final_stretch = s.max.abs().max(s.min.abs());
+        out.max_stretch = out.max_stretch.max(out.final_stretch);
+    }
+    out
+}
+
+/// Below the limit: 300 steps complete, the energy falls at every step, the stretch stays bounded.
+fn assert_stable(name: &str, o: &Outcome, stretch_bound: f64) {
+    eprintln!("{name}, 0.8x: energy {:.4e} -> {:.4e} ({} rises), |stretch| {:.2e} initially, max {:.2e}, final {:.2e}", o.energies.0, o.energies.1, o.energy_rises, o.initial_stretch, o.max_stretch, o.final_stretch);
+    if let Some((step, field, msg)) = &o.blowup {
+        panic!("{name}: blew up at step {step} ({field}): {msg}");
+    }
+    assert_eq!(o.energy_rises, 0, "{name}: the energy rose in {} steps", o.energy_rises);
+    assert!(o.energies.1 < o.energies.0, "{name}: the energy did not fall: {:?}", o.energies);
+    assert!(o.max_stretch <= stretch_bound, "{name}: max |stretch| {} > {stretch_bound}", o.max_stretch);
+}
+
+/// Well past the limit: the engine reports the blow-up, naming the field, within 300 steps,
+/// after the stretch has grown past 1 (a segment twice its rest length).
+fn assert_blows_up(name: &str, fraction: f64, o: &Outcome) {
+    let Some((step, field, msg)) = &o.blowup else {
+        panic!("{name}: no blow-up in 300 steps (max |stretch| {:.3e})", o.max_stretch);
+    };
+    eprintln!("{name}, {fraction}x: max |stretch| {:.2e} before: {msg}", o.max_stretch);
+    assert!(*field == "fiber" || *field == "u", "{name}: field {field}");
+    assert!(msg.contains(&format!("the {field} field became non-finite at step {step}")) && msg.contains("blew up"), "{name}: {msg}");
+    assert!(o.max_stretch > 1.0, "{name}: stretch before the blow-up only {:.3e}", o.max_stretch);
+}
+
+#[test]
+fn stretching_limited_dense_coil_is_stable_at_0_8_of_the_limit_and_blows_up_at_3_times_it() {
+    let (k, e) = (1.0, 1e-4);
+    let lim = euler_time_step_limit(2.0 / 16.0, k, e);
+    assert!(lim.stretching < lim.bending, "the scene must be stretching-limited");
+    for (ds_over_h, segments) in [(0.5, 100), (1.0, 50)] {
+        let name = format!("stretching-limited coil, ds = {ds_over_h} h");
+        let stable = run(coil, 0.8, k, e, ds_over_h, segments, 300);
+        // Bounded by its initial value (the 2% stretch, less the chord's shortening on the
+        // curved coil); relaxes by more than a factor 2 (measured: 0.0174 -> 0.0030 for ds = h/2,
+        // 0.0094 -> 0.0029 for ds = h; the curved coil's bending forces keep a residual stretch).
+        assert_stable(&name, &stable, stable.initial_stretch);
+        assert!(stable.final_stretch < 0.5 * stable.initial_stretch, "{name}: the stretch did not relax: {} -> {}", stable.initial_stretch, stable.final_stretch);
+        // Measured: the fiber field blows up at step 28 (ds = h/2) and 32 (ds = h).
+        assert_blows_up(&name, 3.0, &run(coil, 3.0, k, e, ds_over_h, segments, 300));
+    }
+}
+
+#[test]
+fn bending_limited_fiber_is_stable_at_0_8_of_the_limit_and_blows_up_at_8_times_it() {
+    let (k, e) = (1e-2, 1e-2);
+    let lim = euler_time_step_limit(2.0 / 16.0, k, e);
+    assert!(lim.bending < lim.stretching, "the scene must be bending-limited");
+    let name = "bending-limited arc, ds = h/2";
+    let stable = run(arc, 0.8, k, e, 0.5, 30, 300);
+    // With K this small the fiber shortens while it straightens (measured: stretch down to
+    // -0.57, then back to -0.38 by step 300); bounded by 1 (no segment collapses or doubles).
+    assert_stable(name, &stable, 1.0);
+    // Measured: the fiber field blows up at step 14.
+    assert_blows_up(name, 8.0, &run(arc, 8.0, k, e, 0.5, 30, 300));
+}
