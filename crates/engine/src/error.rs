@@ -20,8 +20,9 @@ pub enum EngineError {
     Sphere(#[from] SphereError),
     #[error(transparent)]
     Closure(#[from] ClosureError),
-    /// A field of the step became non-finite (or a fiber segment collapsed).
-    #[error("the {field} field became non-finite at step {step} (t = {time:.6}): the run blew up; lower time.dt or check the scene")]
+    /// A field of the step became non-finite, a fiber point left every scale of the scene, or a
+    /// fiber segment collapsed.
+    #[error("the {field} field became non-finite or unbounded at step {step} (t = {time:.6}): the run blew up; lower time.dt or check the scene")]
     Blowup { step: u64, time: f64, field: &'static str },
     /// An array handed to the engine has the wrong number of values.
     #[error("{name}: {got} values given, expected {expected} ({what})")]

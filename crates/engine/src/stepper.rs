@@ -337,13 +337,20 @@ impl Stepper {
             return Err(EngineError::Blowup { step: self.step, time: self.time, field: "u" });
         }
         if let Some(f) = &self.fiber {
-            if !all_finite(&f.mover.x) {
+            // a fiber blowing up can stay finite while it leaves every scale of the scene (seen
+            // at 1e18: the kernel then puts all points in one cell and the run goes on rigidly)
+            let far = FAR_BOXES * self.grid.length();
+            if !f.mover.x.par_chunks(1 << 14).all(|c| c.iter().all(|x| x.abs() < far)) {
                 return Err(EngineError::Blowup { step: self.step, time: self.time, field: "fiber" });
             }
         }
         Ok(())
     }
 }
+
+/// A fiber point this many box sides from the centre has blown up (no flow of a stable scene
+/// carries it there; far below where the kernel loses its sub-cell position, 2⁵² cells).
+const FAR_BOXES: f64 = 1e6;
 
 /// The time step must be positive and finite.
 pub(crate) fn check_dt(dt: f64) -> Result<(), EngineError> {

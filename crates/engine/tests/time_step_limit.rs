@@ -133,7 +133,7 @@ fn assert_blows_up(name: &str, fraction: f64, o: &Outcome) {
     };
     eprintln!("{name}, {fraction}x: max |stretch| {:.2e} before: {msg}", o.max_stretch);
     assert!(*field == "fiber" || *field == "u", "{name}: field {field}");
-    assert!(msg.contains(&format!("the {field} field became non-finite at step {step}")) && msg.contains("blew up"), "{name}: {msg}");
+    assert!(msg.contains(&format!("the {field} field became non-finite or unbounded at step {step}")) && msg.contains("blew up"), "{name}: {msg}");
     assert!(o.max_stretch > 1.0, "{name}: stretch before the blow-up only {:.3e}", o.max_stretch);
 }
 
@@ -167,4 +167,20 @@ fn bending_limited_fiber_is_stable_at_0_8_of_the_limit_and_blows_up_at_8_times_i
     assert_stable(name, &stable, 1.0);
     // Measured: the fiber field blows up at step 14.
     assert_blows_up(name, 8.0, &run(arc, 8.0, k, e, 0.5, 30, 300));
+}
+
+#[test]
+fn a_fiber_far_outside_every_scale_of_the_scene_is_reported_as_a_blow_up() {
+    // A fiber blowing up can grow to ~1e18 while staying finite; the kernel then holds it in one
+    // cell and it moves rigidly, so the non-finite check alone would let the run go on.
+    let grid = Grid::new(16, 2.0).unwrap();
+    let h = grid.h();
+    let params = FiberParams { e: 1e-2, k: 1e-2, beta: 0.0, ds: 0.5 * h };
+    let x = arc(30, params.ds, h);
+    let fiber = Fiber::new(grid, kernel("bkp6").unwrap(), params, x.clone(), TangentField::Vector, 1.4685 * h).unwrap();
+    let mut st = Stepper::new(grid, 1e-4, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap();
+    let far: Vec<f64> = x.iter().map(|v| v * 1e12).collect();
+    st.set_state(0, 0.0, None, Some(&far), None, None).unwrap();
+    let err = st.run(1).expect_err("a fiber 1e12 box sides away has blown up");
+    assert!(matches!(err, EngineError::Blowup { step: 1, field: "fiber", .. }), "{err}");
 }
