@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from activefiber.tensors import SYM_INDEX
+
 from activefiber import closure
 from activefiber.closure import table, truth
 
@@ -118,13 +120,41 @@ def test_infeasible_q_are_projected_and_counted():
     assert np.abs(np.einsum("miikl->mkl", s[:2]) - q_proj).max() <= 1e-15
 
 
-def test_nonsymmetric_input_raises():
-    q = np.eye(3) / 3
-    a = np.arange(9.0).reshape(3, 3)
-    with pytest.raises(ValueError, match="A: the matrices must be symmetric"):
+def test_nonsymmetric_non_finite_or_complex_input_raises_naming_the_tensor():
+    q = np.stack([np.eye(3) / 3] * 3)
+    a = np.zeros((3, 3, 3))
+    a[2] = np.arange(9.0).reshape(3, 3)
+    with pytest.raises(ValueError, match=r"A: tensor 2 is not symmetric \(max \|A - Aᵀ\| = 4"):
         closure.contract(q, a)
+    bad = q.copy()
+    bad[1, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="Q: tensor 1 has a non-finite value"):
+        closure.contract(bad, np.zeros_like(q))
+    with pytest.raises(ValueError, match="Q: tensor 1 has a non-finite value"):
+        closure.fourth_moment(bad)
+    with pytest.raises(ValueError, match="Q: complex values are not allowed"):
+        closure.contract(q + 0j, np.zeros_like(q))
     with pytest.raises(ValueError, match="Q: shape"):
         closure.fourth_moment(np.zeros((3, 2)))
+
+
+def test_contract_on_user_tensors_equals_the_engine_field_kernel_bitwise():
+    # the (..., 3, 3) path reads the tensors in place; the field path is the time step's
+    rng = np.random.default_rng(7)
+    rot, _ = np.linalg.qr(rng.standard_normal((101, 3, 3)))
+    mu = rng.dirichlet([0.7, 0.7, 0.7], size=101)
+    q = np.einsum("mia,ma,mja->mij", rot, mu, rot)
+    q = 0.5 * (q + np.swapaxes(q, 1, 2))
+    a = rng.standard_normal((101, 3, 3))
+    a = a + np.swapaxes(a, 1, 2)
+    out = closure.contract(q.reshape(101, 1, 3, 3), a.reshape(101, 1, 3, 3))
+    assert out.shape == (101, 1, 3, 3)
+    rows, cols = zip(*SYM_INDEX)
+    q6 = np.ascontiguousarray(q[:, rows, cols].T)
+    a6 = np.ascontiguousarray(a[:, rows, cols].T)
+    b6, _ = closure.contract_fields(q6, a6)
+    np.testing.assert_array_equal(out[:, 0][:, rows, cols].T, b6)
+    np.testing.assert_array_equal(out, np.swapaxes(out, -1, -2))
 
 
 def test_ground_truth_matches_brute_force_sphere_quadrature():
@@ -194,7 +224,7 @@ def test_contract_into_out_equals_allocating_call_and_checks_out():
 def test_empty_and_non_finite_input():
     assert closure.contract(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))).shape == (0, 3, 3)
     assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)
-    with pytest.raises(ValueError, match="Q: contains non-finite"):
+    with pytest.raises(ValueError, match="Q: tensor 0 has a non-finite value"):
         closure.fourth_moment(np.full((3, 3), np.nan))
 
 

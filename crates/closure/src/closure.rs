@@ -14,6 +14,7 @@
 
 use crate::eigen::{sym_eigen, sym_eigen_block, Eigen};
 use crate::error::ClosureError;
+use crate::layout::{check_lengths, check_tensors, load, store, Fields, Layout};
 use crate::simd::{array, dot, sym_mul, Real};
 use crate::table::MomentTable;
 use rayon::prelude::*;
@@ -24,7 +25,7 @@ const CHUNK: usize = 2048;
 /// dependency chains, few enough that the block's intermediates stay in L1.
 const BLOCK: usize = 8;
 /// The six components of a symmetric tensor field, in the grid's storage order.
-const PAIRS: [(usize, usize); 6] = activefiber_grid::SYM_COMPONENTS;
+pub(crate) const PAIRS: [(usize, usize); 6] = activefiber_grid::SYM_COMPONENTS;
 /// Stand-in for the lanes past the end of a field: the isotropic state (feasible).
 const FILL_Q: [f64; 6] = [1.0 / 3.0, 0.0, 0.0, 1.0 / 3.0, 0.0, 1.0 / 3.0];
 
@@ -58,51 +59,6 @@ fn project_simplex<T: Real>(mu: [T; 3]) -> [T; 3] {
         theta = T::select((mu[j] - t).gt(zero), t, theta);
     }
     mu.map(|m| (m - theta).max(zero))
-}
-
-/// Raw views of the fields of one call, shared by its tasks.
-#[derive(Clone, Copy)]
-struct Fields {
-    /// `(6, m)`; written only when `write_back` (then it came from a `&mut`).
-    q: *mut f64,
-    /// `k` stacked `(6, m)` fields, and `out` alike.
-    a: *const f64,
-    out: *mut f64,
-    m: usize,
-    k: usize,
-    write_back: bool,
-}
-// SAFETY: the tasks of one call touch disjoint points (see `BinghamClosure::run`), and the call
-// outlives them.
-unsafe impl Send for Fields {}
-unsafe impl Sync for Fields {}
-
-/// Component `c` of the `len <= LANES` points from `p` of the field at `base`, padded with `fill`.
-///
-/// # Safety
-/// Those points must be in the field.
-#[inline(always)]
-unsafe fn load<T: Real>(base: *const f64, m: usize, c: usize, p: usize, len: usize, fill: f64) -> T {
-    unsafe {
-        let src = base.add(c * m + p);
-        if len == T::LANES { T::load(src) } else { T::from_lanes(|l| if l < len { *src.add(l) } else { fill }) }
-    }
-}
-
-/// # Safety
-/// As [`load`], for writing.
-#[inline(always)]
-unsafe fn store<T: Real>(base: *mut f64, m: usize, c: usize, p: usize, len: usize, v: T) {
-    unsafe {
-        let dst = base.add(c * m + p);
-        if len == T::LANES {
-            v.store(dst);
-        } else {
-            for l in 0..len {
-                *dst.add(l) = v.lane(l);
-            }
-        }
-    }
 }
 
 impl BinghamClosure {
@@ -202,7 +158,7 @@ impl BinghamClosure {
     pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let k = check_lengths(q, a, out)?;
         // The kernel never writes `q` without `write_back`.
-        Ok(self.run(Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: false }))
+        Ok(self.run(Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: false, layout: Layout::Components }))
     }
 
     /// As [`BinghamClosure::contract_many`], and every infeasible Q is replaced in `q` by its
@@ -211,7 +167,34 @@ impl BinghamClosure {
     /// `tr(S_B(Q):A) = Q:A` then holds exactly and `tr Q = 1` does not drift. One pass.
     pub fn contract_projecting(&self, q: &mut [f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let k = check_lengths(q, a, out)?;
-        Ok(self.run(Fields { q: q.as_mut_ptr(), a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: true }))
+        Ok(self.run(Fields { q: q.as_mut_ptr(), a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: true, layout: Layout::Components }))
+    }
+
+    /// `out = S_B(Q):A` on `m` full symmetric tensors as users hold them: `q`, `a` and `out`
+    /// are `(m, 3, 3)` in C order (9 values per point). `q` and `a` must be finite and
+    /// symmetric (checked, naming the first offending point); `out` is written in full.
+    /// Same kernel and bits as [`BinghamClosure::contract`], without repacking.
+    pub fn contract_tensors(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
+        let m = q.len() / 9;
+        for (name, len) in [("Q", q.len()), ("A", a.len()), ("out", out.len())] {
+            if len != 9 * m {
+                return Err(ClosureError::Length { name, got: len, expected: 9 * m, points: m });
+            }
+        }
+        let f = Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m, k: 1, write_back: false, layout: Layout::Tensors };
+        // Each task checks its points just before the kernel reads them (still in cache), and the
+        // first offending point of the whole call is reported: the same error for any thread count.
+        let counts: Vec<Result<usize, ClosureError>> = (0..m.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let (start, end) = (chunk * CHUNK, ((chunk + 1) * CHUNK).min(m));
+                check_tensors("Q", &q[9 * start..9 * end], start)?;
+                check_tensors("A", &a[9 * start..9 * end], start)?;
+                // SAFETY: chunks are disjoint ranges of points, within the checked lengths.
+                Ok(unsafe { self.chunk_dispatch(&f, start, end) })
+            })
+            .collect();
+        counts.into_iter().sum()
     }
 
     /// Run the kernel over all points in fixed chunks, in parallel; the projection count.
@@ -268,7 +251,7 @@ impl BinghamClosure {
             for v in 0..nv {
                 // SAFETY: the points p0 + v * LANES .. + len(v) are in `start..end`.
                 for c in 0..6 {
-                    q[v][c] = unsafe { load(f.q, m, c, p0 + v * T::LANES, len(v), FILL_Q[c]) };
+                    q[v][c] = unsafe { load(f.q, f.layout, m, c, p0 + v * T::LANES, len(v), FILL_Q[c]) };
                 }
             }
             sym_eigen_block(&q, nv, &mut e);
@@ -286,17 +269,17 @@ impl BinghamClosure {
                 // SAFETY: as above, and `out` holds `k` fields like `a`.
                 unsafe {
                     for field in 0..f.k {
-                        let a_base = f.a.add(6 * m * field);
-                        let a: [T; 6] = array(|c| load(a_base, m, c, p, len, 0.0));
+                        let a_base = f.a.add(f.layout.field_len(m) * field);
+                        let a: [T; 6] = array(|c| load(a_base, f.layout, m, c, p, len, 0.0));
                         let b = contract_frame(&e[v], &s[v], &a);
                         for (c, &bc) in b.iter().enumerate() {
-                            store(f.out.add(6 * m * field), m, c, p, len, bc);
+                            store(f.out.add(f.layout.field_len(m) * field), f.layout, m, c, p, len, bc);
                         }
                     }
                     if f.write_back && bad_bits != 0 {
                         let fixed = reassemble(&e[v]);
                         for c in 0..6 {
-                            store(f.q, m, c, p, len, T::select(bad[v], fixed[c], q[v][c]));
+                            store(f.q, f.layout, m, c, p, len, T::select(bad[v], fixed[c], q[v][c]));
                         }
                     }
                 }
@@ -304,6 +287,28 @@ impl BinghamClosure {
             p0 += count;
         }
         projected
+    }
+
+    /// Full fourth moments of `m` full tensors `q` (`(m, 3, 3)`, finite and symmetric,
+    /// checked), `out` `(m, 81)`. Returns the number of projected Q.
+    pub fn fourth_moment_tensors(&self, q: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
+        let m = q.len() / 9;
+        if q.len() != 9 * m {
+            return Err(ClosureError::Length { name: "Q", got: q.len(), expected: 9 * m, points: m });
+        }
+        check_tensors("Q", q, 0)?;
+        if out.len() != 81 * m {
+            return Err(ClosureError::Length { name: "out", got: out.len(), expected: 81 * m, points: m });
+        }
+        Ok(out
+            .par_chunks_mut(81)
+            .zip(q.par_chunks(9))
+            .map(|(o, t)| {
+                let (s, bad) = self.fourth_moment_point(&PAIRS.map(|(i, j)| t[3 * i + j]));
+                o.copy_from_slice(&s);
+                bad as usize
+            })
+            .sum())
     }
 
     /// Full fourth moments of `m` points: `q` structure-of-arrays `(6, m)`, `out` `(m, 81)`
@@ -328,26 +333,6 @@ impl BinghamClosure {
             .sum();
         Ok(count)
     }
-}
-
-/// The number `K` of stacked A fields, after checking that `q` is `(6, m)` and `a`, `out` are
-/// `(K, 6, m)`.
-fn check_lengths(q: &[f64], a: &[f64], out: &[f64]) -> Result<usize, ClosureError> {
-    let m = q.len() / 6;
-    if q.len() != 6 * m {
-        return Err(ClosureError::Length { name: "q", got: q.len(), expected: 6 * m, points: m });
-    }
-    if m == 0 && a.is_empty() && out.is_empty() {
-        return Ok(0);
-    }
-    let k = a.len() / (6 * m.max(1));
-    if a.len() != 6 * m * k || k == 0 {
-        return Err(ClosureError::Length { name: "a", got: a.len(), expected: 6 * m * k.max(1), points: m });
-    }
-    if out.len() != a.len() {
-        return Err(ClosureError::Length { name: "out", got: out.len(), expected: a.len(), points: m });
-    }
-    Ok(k)
 }
 
 /// Contract in the eigenframe of `e` with moments `s` and rotate back.

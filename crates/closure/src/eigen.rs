@@ -30,12 +30,6 @@ const ROOT_FIT: [f64; 9] = [
     -0.000_611_795_886_913_952,
 ];
 
-/// `Q v` for Q in the 6-component order xx, xy, xz, yy, yz, zz.
-#[inline]
-pub fn sym_mul(q: &[f64; 6], v: [f64; 3]) -> [f64; 3] {
-    sym_mul_t(q, v)
-}
-
 /// Unit eigenvector of the simple eigenvalue `l`: the largest cross product of rows of `Q - l I`.
 #[inline(always)]
 fn isolated_vector<T: Real>(q: &[T; 6], l: T) -> Vec3<T> {
@@ -196,7 +190,7 @@ pub(crate) mod tests {
     fn residual(q: &[f64; 6], e: &Eigen) -> f64 {
         let mut worst = 0.0f64;
         for k in 0..3 {
-            let qv = sym_mul(q, e.vectors[k]);
+            let qv = sym_mul_t(q, e.vectors[k]);
             for i in 0..3 {
                 worst = worst.max((qv[i] - e.values[k] * e.vectors[k][i]).abs());
             }

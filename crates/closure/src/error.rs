@@ -11,6 +11,10 @@ pub enum ClosureError {
     Coeffs { got: usize, expected: usize },
     #[error("tolerance = {0} is not allowed; expected a finite number >= 0")]
     Tolerance(f64),
-    #[error("{name}: length {got} is not allowed; expected {expected} (6 components of {points} points)")]
+    #[error("{name}: tensor {index} has a non-finite value (NaN or inf); expected finite tensors")]
+    NonFinite { name: &'static str, index: usize },
+    #[error("{name}: tensor {index} is not symmetric (max |{name} - {name}ᵀ| = {asymmetry:.3e}); expected symmetric tensors")]
+    NotSymmetric { name: &'static str, index: usize, asymmetry: f64 },
+    #[error("{name}: length {got} is not allowed; expected {expected} (the components of {points} points)")]
     Length { name: &'static str, got: usize, expected: usize, points: usize },
 }

@@ -5,19 +5,24 @@
 //! normally read from `activefiber/data/bingham_closure.npz` by Python), projection of infeasible
 //! Q onto the feasible set (counted), and the contraction in the eigenframe rotated back
 //! ([`closure`]); the full 81-component tensor is formed only on request, never in the hot loop.
-//! Must not know about grids, solvers, fibers or Python; it does not fit anything (the fit and
-//! its ground truth live in Python, `activefiber.closure.fit`).
+//! Must not know about solvers, fibers or Python; it takes only the grid's storage order of the
+//! six components; it does not fit anything (the fit and its ground truth live in Python,
+//! `activefiber.closure.fit`).
 //!
-//! Layout: symmetric tensors are 6 components in the order xx, xy, xz, yy, yz, zz; fields are
-//! structure-of-arrays `(6, m)` (component-major, e.g. `(6, n, n, n)` grid fields with `m = n³`).
+//! Layouts ([`layout`]): the engine's fields are structure-of-arrays `(6, m)` (component-major,
+//! e.g. `(6, n, n, n)` grid fields with `m = n³`, components in `activefiber_grid::SYM_COMPONENTS`
+//! order); users' tensors are full `(m, 3, 3)` and are read and written in place
+//! ([`BinghamClosure::contract_tensors`]).
 
-pub mod closure;
-pub mod eigen;
+mod closure;
+mod eigen;
 mod error;
-pub mod simd;
-pub mod table;
+mod layout;
+mod simd;
+mod table;
 
 pub use closure::BinghamClosure;
 pub use eigen::{sym_eigen, Eigen};
 pub use error::ClosureError;
+pub use layout::SYMMETRY_TOLERANCE;
 pub use table::MomentTable;

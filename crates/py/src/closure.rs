@@ -8,6 +8,14 @@ use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+/// Check full tensors: shape `(..., 3, 3)`.
+fn tensor_shape(name: &str, shape: &[usize]) -> PyResult<()> {
+    if shape.len() < 2 || shape[shape.len() - 2..] != [3, 3] {
+        return Err(PyValueError::new_err(format!("{name}: shape {shape:?} is not allowed; expected (..., 3, 3)")));
+    }
+    Ok(())
+}
+
 /// Check a structure-of-arrays symmetric field: shape `(6, ...)`.
 fn sym_field_shape(name: &str, shape: &[usize]) -> PyResult<()> {
     if shape.is_empty() || shape[0] != 6 {
@@ -82,6 +90,58 @@ impl PyBinghamClosure {
             Ok::<_, ClosureError>((out, count))
         })?;
         Ok((out.into_pyarray(py).into_any(), count))
+    }
+
+    /// `S_B(Q):A` on full tensors `(..., 3, 3)` (float64, C-contiguous, finite, symmetric),
+    /// read and written in place without repacking; returns `(out, projected)` with `out` the
+    /// shape of `a` (written into `out` when given).
+    #[pyo3(signature = (q, a, out=None))]
+    fn contract_tensors<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, usize)> {
+        let q = f64_array(q, "Q")?;
+        let a = f64_array(a, "A")?;
+        tensor_shape("Q", q.shape())?;
+        if a.shape() != q.shape() {
+            return Err(PyValueError::new_err(format!("A: shape {:?} is not allowed; expected the shape of Q, {:?}", a.shape(), q.shape())));
+        }
+        let shape = a.shape().to_vec();
+        let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
+        if let Some(target) = out {
+            let mut rw = f64_array_mut(target, "out", "Q or A")?;
+            if rw.shape() != shape.as_slice() {
+                return Err(PyValueError::new_err(format!("out: shape {:?} is not allowed; expected the shape of A, {shape:?}", rw.shape())));
+            }
+            let os = rw.as_slice_mut().expect("checked contiguous");
+            let count = detached(py, || self.core.contract_tensors(qs, as_, os))?;
+            return Ok((target.clone(), count));
+        }
+        let (out, count) = detached(py, || {
+            // not zeroed: the kernel writes every value of every tensor (both triangles)
+            let mut out = ArrayD::<f64>::uninit(IxDyn(&shape));
+            let slice = out.as_slice_mut().expect("fresh array");
+            // SAFETY: MaybeUninit<f64> has the layout of f64, and the values are only read after
+            // `contract_tensors` returned Ok, having written all of them.
+            let values = unsafe { std::slice::from_raw_parts_mut(slice.as_mut_ptr().cast::<f64>(), slice.len()) };
+            let count = self.core.contract_tensors(qs, as_, values)?;
+            // SAFETY: as above.
+            Ok::<_, ClosureError>((unsafe { out.assume_init() }, count))
+        })?;
+        Ok((out.into_pyarray(py).into_any(), count))
+    }
+
+    /// Full fourth moments of full tensors `(..., 3, 3)`; returns `(S of shape (..., 3, 3, 3, 3),
+    /// projected)`.
+    fn fourth_moment_tensors<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
+        let q = f64_array(q, "Q")?;
+        tensor_shape("Q", q.shape())?;
+        let mut shape = q.shape().to_vec();
+        shape.extend([3, 3]);
+        let qs = q.as_slice().expect("checked contiguous");
+        let (out, count) = detached(py, || {
+            let mut out = ArrayD::<f64>::zeros(IxDyn(&shape));
+            let count = self.core.fourth_moment_tensors(qs, out.as_slice_mut().expect("fresh array"))?;
+            Ok::<_, ClosureError>((out, count))
+        })?;
+        Ok((out.into_pyarray(py), count))
     }
 
     /// Full fourth moments of a `(6, m)` field; returns `(S of shape (m, 3, 3, 3, 3), projected)`.

@@ -17,8 +17,6 @@ from .table import DATA_FILE, Table
 
 #: Eigenvalues below ``-TOLERANCE`` or ``|tr Q - 1| > TOLERANCE`` count as infeasible.
 TOLERANCE = 1e-10
-_ROWS = np.array([0, 0, 0, 1, 1, 2])
-_COLS = np.array([0, 1, 2, 1, 2, 2])
 
 
 @functools.lru_cache(maxsize=1)
@@ -30,25 +28,16 @@ def engine_closure():
     return _engine.BinghamClosure(t.r_breaks, t.s_breaks, np.ascontiguousarray(t.coeffs), TOLERANCE)
 
 
-def _sym_soa(name: str, x) -> np.ndarray:
-    """Check a ``(..., 3, 3)`` symmetric array and return its ``(6, m)`` component layout."""
-    x = np.asarray(x, dtype=float)
+def _tensors(name: str, x) -> np.ndarray:
+    """``x`` as a C-contiguous float64 ``(..., 3, 3)`` array (no copy when it already is one);
+    the engine checks that it is finite and symmetric."""
+    x = np.asarray(x)
+    if np.iscomplexobj(x):
+        raise ValueError(f"{name}: complex values are not allowed; expected real tensors")
+    x = np.ascontiguousarray(x, dtype=np.float64)
     if x.ndim < 2 or x.shape[-2:] != (3, 3):
         raise ValueError(f"{name}: shape {x.shape} is not allowed; expected (..., 3, 3)")
-    if not np.isfinite(x).all():
-        raise ValueError(f"{name}: contains non-finite values (NaN or inf); expected finite tensors")
-    asym = np.abs(x - np.swapaxes(x, -1, -2)).max(initial=0.0)
-    scale = max(1.0, np.abs(x).max(initial=0.0))
-    if not asym <= 1e-12 * scale:
-        raise ValueError(f"{name}: the matrices must be symmetric; max |{name} - {name}ᵀ| = {asym:.3g}")
-    return np.ascontiguousarray(x.reshape(-1, 3, 3)[:, _ROWS, _COLS].T)
-
-
-def _unpack(b6: np.ndarray, shape) -> np.ndarray:
-    full = np.empty((b6.shape[1], 3, 3))
-    full[:, _ROWS, _COLS] = b6.T
-    full[:, _COLS, _ROWS] = b6.T
-    return full.reshape(shape)
+    return x
 
 
 def contract(Q, A, return_projected: bool = False):
@@ -69,12 +58,10 @@ def contract(Q, A, return_projected: bool = False):
     B : ndarray, shape of A
     projected : int, if requested
     """
-    q6 = _sym_soa("Q", Q)
-    a6 = _sym_soa("A", A)
-    if q6.shape != a6.shape:
-        raise ValueError(f"A: shape {np.shape(A)} is not allowed; expected the shape of Q, {np.shape(Q)}")
-    b6, count = engine_closure().contract(q6, a6)
-    out = _unpack(b6, np.shape(A))
+    q, a = _tensors("Q", Q), _tensors("A", A)
+    if q.shape != a.shape:
+        raise ValueError(f"A: shape {a.shape} is not allowed; expected the shape of Q, {q.shape}")
+    out, count = engine_closure().contract_tensors(q, a)
     return (out, count) if return_projected else out
 
 
@@ -114,9 +101,7 @@ def fourth_moment(Q, return_projected: bool = False):
     S : ndarray, shape Q.shape[:-2] + (3, 3, 3, 3)
     projected : int, if requested
     """
-    q6 = _sym_soa("Q", Q)
-    s, count = engine_closure().fourth_moment(q6)
-    out = s.reshape(np.shape(Q)[:-2] + (3, 3, 3, 3))
+    out, count = engine_closure().fourth_moment_tensors(_tensors("Q", Q))
     return (out, count) if return_projected else out
 
 
