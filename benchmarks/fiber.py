@@ -18,8 +18,12 @@ from _common import header, median_time, table, write  # noqa: E402
 
 import activefiber  # noqa: E402
 from activefiber import _engine, fiber  # noqa: E402
+from activefiber.grid import PeriodicGrid  # noqa: E402
+from activefiber.ib import hydrodynamic_radius  # noqa: E402
 
 H = 2.4 / 64  # grid spacing of the paper's 64³ scene
+#: the 6-point kernel's hydrodynamic radius on that grid, measured with the code's own solver
+R_H = hydrodynamic_radius("bkp6", PeriodicGrid(64, 2.4))
 
 
 def best_time(f, repeats: int = 20) -> float:
@@ -77,7 +81,7 @@ def force_rows():
 
 
 def relax_rows():
-    r_h = fiber.BKP6_HYDRODYNAMIC_RADIUS * H
+    r_h = R_H
     L = fiber.fiber_length(0.15, r_h)
     rows = []
     for frac in (0.5, 1.0):
@@ -132,7 +136,7 @@ def stability_rows():
     (H = Hessian of ℰ_h, by central differences of the exact forces here, benchmark only), so
     Δt* = 2/λ_max. Checked by iterating a small perturbation at 0.9 Δt* and 1.1 Δt*.
     """
-    a = fiber.BKP6_HYDRODYNAMIC_RADIUS * H
+    a = R_H
     rows = []
     for (mode, E, K), frac in [(m, f) for m in (("stretching", 0.0, 10.0), ("bending", 1e-4, 0.0)) for f in (0.5, 0.75, 1.0)]:
         ds = frac * H

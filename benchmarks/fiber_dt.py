@@ -2,7 +2,7 @@
 
 Runs the scene (β = 0.2, φ = 0.15, fiber relaxed 200 steps) for `--steps` steps at several
 dt, given in units of h²/K, and reports whether the fiber stays finite and its largest stretch.
-This is the measurement behind `STRETCH_LIMIT = 50` (`activefiber/scene.py`). Writes
+This is the measurement behind the stretching constant 50 (`activefiber_fiber::BKP6_STRETCH`). Writes
 results/fiber_dt.md.
 
 Usage: python benchmarks/fiber_dt.py [--steps 40]

@@ -6,7 +6,7 @@ measured row is appended to ``benchmarks/results/sphere_runs.jsonl`` (so the hea
 run once, e.g. in the background) and the table ``benchmarks/results/sphere.md`` is rebuilt
 from every row recorded so far (the latest row of each configuration wins).
 
-Problems (``activefiber._sphere_cases``): the no-slip rotating flow ``u = (1 - r²) ω × x`` and
+Problems (``tests/sphere_cases.py``): the no-slip rotating flow ``u = (1 - r²) ω × x`` and
 the Dirichlet problem ``(I - 0.01Δ)φ = g`` with ``φ = eˣ cos y + z²``; errors are the max over
 nodes with ``r < 0.8`` relative to the max of the exact solution there. Slip is the largest
 velocity interpolated at the midpoints between neighbouring markers, relative to ``max |u|``.
@@ -25,10 +25,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the analytic cases
 from _common import RESULTS, header, table, write  # noqa: E402
 
 import activefiber  # noqa: E402
-from activefiber import _engine, _sphere_cases as cases  # noqa: E402
+import sphere_cases as cases  # noqa: E402
+from activefiber import _engine  # noqa: E402
 from activefiber.grid import DEFAULT_MARKER_INSET_H, PeriodicGrid, SphereDomain  # noqa: E402
 
 BOXES = {32: 2.8, 48: 2.4, 64: 2.4}
@@ -42,7 +44,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def measure(n: int, spacing_h: float, inset: float, solves: int = 3) -> dict:
     grid = PeriodicGrid(n, BOXES[n])
-    dom = SphereDomain(grid, marker_spacing=spacing_h * grid.h, inset=inset)
+    dom = SphereDomain(grid, marker_spacing=spacing_h, inset=inset)
     dom.prepare(kappas=[KAPPA])
     info = dom.info
     st, hm = info["stokes"], info["helmholtz"][KAPPA]

@@ -37,9 +37,9 @@ def scene_for(kind: str, n: int, tmp: Path):
         h_needed = 2.0 / (1 - 8.0 / n)  # box side holding the sphere, support and a spare cell
         d["domain"].update(n=n, length=max(2.4, round(h_needed + 0.01, 2)))
         h = d["domain"]["length"] / n
-        from activefiber.scene import STRETCH_LIMIT
+        from activefiber import _engine
 
-        d["time"]["dt"] = 0.9 * STRETCH_LIMIT * h**2 / 10.0
+        d["time"]["dt"] = 0.9 * _engine.FIBER_STRETCH_LIMIT * h**2 / 10.0
         d["fiber"]["relax_steps"] = 200
     d["time"].update(steps=10**6, t_end=0.0)
     d["output"].update(path=str(tmp / f"{kind}{n}.h5"), every=10**6, checkpoint_every=10**6, fields="none")
@@ -79,7 +79,8 @@ def one(kind: str, n: int, threads: int, steps: int, cache: str) -> dict:
 def numpy_baseline(n: int, repeats: int = 3) -> float:
     from activefiber.closure.table import Table
     from activefiber.grid import PeriodicGrid
-    from activefiber.reference import numpy_step
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from reference_step import numpy_step
     from activefiber.simulation import isotropic_q
 
     grid = PeriodicGrid(n, 2 * np.pi)

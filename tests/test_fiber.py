@@ -188,7 +188,7 @@ def test_q_as_3x3_equals_its_six_symmetric_components():
 
 def test_fiber_length_gives_the_volume_fraction():
     h = 2.4 / 64
-    r_h = fiber.BKP6_HYDRODYNAMIC_RADIUS * h
+    r_h = 1.4685 * h  # the 6-point kernel's published hydrodynamic radius
     L = fiber.fiber_length(0.15, r_h)
     assert math.pi * r_h**2 * L / (4 * math.pi / 3) == pytest.approx(0.15, rel=1e-14)
     assert L == pytest.approx(0.2 / (1.4685 * 0.0375) ** 2, rel=1e-14)  # 65.95

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from activefiber import SceneError
-from activefiber.scene import BEND_LIMIT, STRETCH_LIMIT, Scene, builtin_names
+from activefiber.scene import Scene, builtin_names
 
 
 def test_every_builtin_scene_loads_and_round_trips():
@@ -55,8 +55,7 @@ def test_sphere_outside_the_box_is_refused_with_the_needed_size():
 
 def test_dt_beyond_the_fiber_limit_is_refused_with_the_limit():
     h = 2.4 / 64
-    limit = min(STRETCH_LIMIT * h**2 / 10.0, BEND_LIMIT * h**4 / 1e-4)
-    assert math.isclose(limit, 50 * h**2 / 10)
+    limit = 50 * h**2 / 10  # the stretching limit of docs/model.md §2.9 (K = 10; bending is far looser)
     with pytest.raises(SceneError, match=f"{limit:.4g}"):
         Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * limit}})
     ok = Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * limit, "allow_unstable_dt": True}})

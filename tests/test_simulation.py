@@ -235,7 +235,7 @@ def test_version_and_scene_are_stored(tmp_path):
 def test_engine_step_matches_the_numpy_reference_step():
     from activefiber.closure.table import Table
     from activefiber.grid import PeriodicGrid
-    from activefiber.reference import numpy_step
+    from reference_step import numpy_step
 
     from activefiber import _engine
     from activefiber.closure import engine_closure

@@ -4,7 +4,7 @@ solutions, zero slip at the markers, convergence with n, the factor cache, bad i
 import numpy as np
 import pytest
 
-from activefiber import _sphere_cases as cases
+import sphere_cases as cases
 from activefiber.grid import DEFAULT_MARKER_INSET_H, PeriodicGrid, SphereDomain
 
 BOX = 3.0
@@ -75,7 +75,7 @@ def test_dirichlet_helmholtz_interior_error_decreases_and_boundary_values_hold()
 
 def test_info_reports_sizes_and_conditioning():
     grid = PeriodicGrid(16, 4.0)
-    dom = SphereDomain(grid, marker_spacing=2.0 * grid.h)
+    dom = SphereDomain(grid, marker_spacing=2.0)
     assert dom.info["stokes"] is None
     dom.prepare(kappas=[0.1])
     info = dom.info
@@ -96,7 +96,7 @@ def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
     f, _, _ = cases.rotating_flow(grid)
 
     def build():
-        dom = SphereDomain(grid, marker_spacing=2.0 * grid.h, cache_dir=tmp_path)
+        dom = SphereDomain(grid, marker_spacing=2.0, cache_dir=tmp_path)
         return dom, dom.solve_stokes(f)[0]
 
     first, u1 = build()
@@ -119,7 +119,7 @@ def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
 
 def test_bad_scenes_and_arguments_raise_value_error_before_formation():
     grid = PeriodicGrid(24, BOX)
-    for spacing in (0.0, -0.1, 4.01 * grid.h):
+    for spacing in (0.0, -0.1, 4.01):
         with pytest.raises(ValueError, match="marker_spacing"):
             SphereDomain(grid, marker_spacing=spacing)
     with pytest.raises(ValueError, match="kernel support"):
@@ -133,8 +133,8 @@ def test_bad_scenes_and_arguments_raise_value_error_before_formation():
     # ~1.5e6 markers: 8 (3 Nb)² bytes ~ 1.7e14, refused with the bytes in the message
     big = PeriodicGrid(256, 2.4)
     with pytest.raises(ValueError, match=r"needs \d{15} bytes"):
-        SphereDomain(big, marker_spacing=0.3 * big.h)
-    dom = SphereDomain(PeriodicGrid(16, 4.0), marker_spacing=3.0 * 0.25)
+        SphereDomain(big, marker_spacing=0.3)
+    dom = SphereDomain(PeriodicGrid(16, 4.0), marker_spacing=3.0)
     nb = len(dom.markers)
     with pytest.raises(ValueError, match="f: shape"):
         dom.solve_stokes(np.zeros((3, 16, 16)))

@@ -6,6 +6,11 @@ import numpy as np
 
 __version__: str
 SYM_COMPONENTS: list[tuple[int, int]]
+DEFAULT_MARKER_SPACING_H: float
+MAX_MARKER_SPACING_H: float
+DEFAULT_MARKER_INSET_H: float
+FIBER_STRETCH_LIMIT: float
+FIBER_BEND_LIMIT: float
 
 def set_num_threads(n: int) -> None: ...
 def get_num_threads() -> int: ...

@@ -30,9 +30,6 @@ from .tensors import to_sym6
 #: Default fiber spacing as a fraction of the grid spacing h (IB markers at h/2 do not leak).
 DS_FRACTION_OF_H = 0.5
 
-#: Hydrodynamic radius of the 6-point kernel on the MAC grid, in units of h (measured in `ib`).
-BKP6_HYDRODYNAMIC_RADIUS = 1.4685
-
 
 @dataclass(frozen=True)
 class FiberParams:
@@ -323,8 +320,8 @@ def fiber_length(phi: float, r_h: float, radius: float = 1.0) -> float:
     phi : float
         Effective volume fraction in ``(0, 1)`` (paper: 0.15).
     r_h : float
-        Hydrodynamic radius of the regularized delta on the scene's grid (6-point kernel:
-        ``BKP6_HYDRODYNAMIC_RADIUS * h``).
+        Hydrodynamic radius of the regularized delta on the scene's grid
+        (:func:`activefiber.ib.hydrodynamic_radius`; 1.4685 h for the 6-point kernel).
     radius : float
         Sphere radius ``R`` (the length unit, 1).
     """

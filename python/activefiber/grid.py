@@ -129,9 +129,11 @@ class PeriodicGrid:
         return f"PeriodicGrid(n={self.n}, length={self.length})"
 
 
-#: Default marker spacing in grid spacings and default marker inset (docs/sphere.md).
-DEFAULT_MARKER_SPACING_H = 1.75
-DEFAULT_MARKER_INSET_H = -0.45
+#: Default and largest marker spacing and default marker inset, in grid spacings h
+#: (docs/sphere.md); the engine's values.
+DEFAULT_MARKER_SPACING_H = _engine.DEFAULT_MARKER_SPACING_H
+MAX_MARKER_SPACING_H = _engine.MAX_MARKER_SPACING_H
+DEFAULT_MARKER_INSET_H = _engine.DEFAULT_MARKER_INSET_H
 
 
 class SphereDomain:
@@ -149,8 +151,9 @@ class SphereDomain:
         The box; the sphere plus the kernel support must fit inside it.
     radius : float
         Sphere radius.
-    marker_spacing : float, optional
-        Marker spacing (length), in ``(0, 4h]``; default ``1.75 h``.
+    marker_spacing : float
+        Marker spacing in grid spacings h (as in scenes), in ``(0, MAX_MARKER_SPACING_H]``;
+        default ``DEFAULT_MARKER_SPACING_H``.
     kernel : str
         ``"bkp6"`` (default) or ``"peskin4"``.
     cache_dir : str or Path, optional
@@ -168,11 +171,9 @@ class SphereDomain:
         available memory (the message gives the bytes), all before any matrix is formed.
     """
 
-    def __init__(self, grid: PeriodicGrid, radius: float = 1.0, marker_spacing: float | None = None, kernel: str = "bkp6", cache_dir=None, inset: float = DEFAULT_MARKER_INSET_H, tikhonov: float = 0.0):
+    def __init__(self, grid: PeriodicGrid, radius: float = 1.0, marker_spacing: float = DEFAULT_MARKER_SPACING_H, kernel: str = "bkp6", cache_dir=None, inset: float = DEFAULT_MARKER_INSET_H, tikhonov: float = 0.0):
         if not isinstance(grid, PeriodicGrid):
             raise ValueError(f"grid = {grid!r} is not allowed: expected an activefiber.grid.PeriodicGrid")
-        if marker_spacing is None:
-            marker_spacing = DEFAULT_MARKER_SPACING_H * grid.h
         self.grid = grid
         self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))
 

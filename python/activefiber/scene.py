@@ -19,17 +19,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import _engine
 from .errors import SceneError
 
-# Linear-stability limits of forward Euler for the fiber with the 6-point kernel:
-# dt < STRETCH_LIMIT h²/K and dt < BEND_LIMIT h⁴/E (docs/model.md §2.9). 140 is published for
-# stretching. In the coupled step (the paper's sphere scene, ds = h/2) the threshold in units of
-# h²/K falls with n: stable at 82 and unstable at 102 at n = 40; stable at 45, unstable at 72 at
-# n = 48; stable at 53 (stretch up to 0.42, close to the margin), unstable at 71 at n = 64 (the
-# fiber blows up within 30 steps; benchmarks/results/fiber_dt.md). 50 is used (the same constant
-# as activefiber_fiber::BKP6_STRETCH); beyond n = 64 check a short run first.
-STRETCH_LIMIT = 50.0
-BEND_LIMIT = 70.0
 #: The most steps a run may take (t_end / dt): beyond it the step count is no longer exact in the
 #: run file's float64 times, and no run on one machine gets there.
 MAX_STEPS = 10**9
@@ -66,8 +58,9 @@ class Domain:
     n: int = _spec(64, "cells per side, even, >= 16", lambda v: v >= 16 and v % 2 == 0)
     length: float = _spec(2.4, "box side [R], > 0", _positive)
     radius: float = _spec(1.0, "sphere radius [R], > 0", _positive)
-    marker_spacing: float = _spec(1.75, "marker spacing [h], in (0, 4]", lambda v: 0 < v <= 4)
-    marker_inset: float = _spec(-0.45, "marker inset [h], in [-2, 2]", lambda v: -2 <= v <= 2)
+    marker_spacing: float = _spec(_engine.DEFAULT_MARKER_SPACING_H, f"marker spacing [h], in (0, {_engine.MAX_MARKER_SPACING_H:g}]",
+                                  lambda v: 0 < v <= _engine.MAX_MARKER_SPACING_H)
+    marker_inset: float = _spec(_engine.DEFAULT_MARKER_INSET_H, "marker inset [h], in [-2, 2]", lambda v: -2 <= v <= 2)
     kernel: str = _spec("bkp6", "bkp6 or peskin4", choices=("bkp6", "peskin4"))
     tikhonov: float = _spec(0.0, ">= 0", _nonneg)
 
@@ -295,13 +288,8 @@ class Scene:
         """Largest stable explicit fiber time step for this grid (inf without a fiber)."""
         if not self.fiber.enabled:
             return math.inf
-        h = self.domain.h
-        limits = [math.inf]
-        if self.fiber.K > 0:
-            limits.append(STRETCH_LIMIT * (h * h) / self.fiber.K)  # h * h: inf, not OverflowError, for absurd h
-        if self.fiber.E > 0:
-            limits.append(BEND_LIMIT * (h * h) * (h * h) / self.fiber.E)
-        return min(limits)
+        # the engine's forward-Euler limits dt < C_K h²/K, C_E h⁴/E (docs/model.md §2.9)
+        return min(_engine.fiber_euler_dt_limit(float(self.domain.h), float(self.fiber.K), float(self.fiber.E)))
 
     # ---- validation -----------------------------------------------------------------------
     def _range_problems(self, skip=frozenset()):
@@ -352,7 +340,7 @@ class Scene:
         if self.time.dt >= limit and not self.time.allow_unstable_dt:
             problems.append(("time.dt", self.time.dt,
                              f"beyond the explicit fiber stability limit {limit:.4g} "
-                             f"(min of {STRETCH_LIMIT:g} h²/K and {BEND_LIMIT:g} h⁴/E at h = {self.domain.h:.4g}); "
+                             f"(min of {_engine.FIBER_STRETCH_LIMIT:g} h²/K and {_engine.FIBER_BEND_LIMIT:g} h⁴/E at h = {self.domain.h:.4g}); "
                              "lower dt or set time.allow_unstable_dt = true"))
         return problems
 

@@ -53,7 +53,7 @@ pub use mechanics::{
 };
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};
 pub use rng::SplitMix64;
-pub use stability::{euler_time_step_limit, EulerLimit};
+pub use stability::{euler_time_step_limit, EulerLimit, BKP6_BEND, BKP6_STRETCH};
 pub use walk::random_walk;
 
 /// Number of points handled by one rayon task. Fixed, so partitions (and every reduction) are

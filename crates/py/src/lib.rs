@@ -23,6 +23,13 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // the storage order of the six components of every symmetric tensor field
     m.add("SYM_COMPONENTS", activefiber_grid::SYM_COMPONENTS.to_vec())?;
+    // the sphere's boundary markers: default and largest spacing, default inset (grid spacings)
+    m.add("DEFAULT_MARKER_SPACING_H", activefiber_sphere::DEFAULT_SPACING_H)?;
+    m.add("MAX_MARKER_SPACING_H", activefiber_sphere::MAX_SPACING_H)?;
+    m.add("DEFAULT_MARKER_INSET_H", activefiber_sphere::DEFAULT_INSET_H)?;
+    // the fiber's forward-Euler limits dt < C_K h²/K and dt < C_E h⁴/E (6-point kernel)
+    m.add("FIBER_STRETCH_LIMIT", activefiber_fiber::BKP6_STRETCH)?;
+    m.add("FIBER_BEND_LIMIT", activefiber_fiber::BKP6_BEND)?;
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;

@@ -49,7 +49,7 @@ impl PySphereDomain {
     fn new(py: Python<'_>, grid: PyRef<'_, PyPeriodicGrid>, radius: f64, marker_spacing: f64, inset: f64, kernel: &str, tikhonov: f64, cache_dir: Option<PathBuf>) -> PyResult<Self> {
         let k = activefiber_ib::kernel(kernel).map_err(|e| PyValueError::new_err(format!("kernel: {e}")))?;
         let g = grid.grid;
-        let opts = DomainOptions { radius, spacing_h: marker_spacing / g.h(), inset_h: inset, tikhonov, cache_dir };
+        let opts = DomainOptions { radius, spacing_h: marker_spacing, inset_h: inset, tikhonov, cache_dir };
         let d = detached(py, || SphereDomain::new(g, k, opts))?;
         Ok(PySphereDomain { inner: Mutex::new(d) })
     }

@@ -10,7 +10,7 @@ use crate::{SpdFactor, SphereError};
 use faer::Mat;
 use std::fs;
 use std::io::{Read, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 const MAGIC: &[u8; 8] = b"AFCHOL01";
 /// Bump when the meaning of a cached factor changes (markers, kernels, operators).
@@ -180,18 +180,6 @@ fn decode(bytes: &[u8], key: &CacheKey) -> Result<SpdFactor, String> {
         }
     }
     Ok(SpdFactor::from_lower(l, shift, condition))
-}
-
-/// Default cache folder: `$ACTIVEFIBER_CACHE`, else `$XDG_CACHE_HOME/activefiber`, else
-/// `~/.cache/activefiber`.
-pub fn default_dir() -> PathBuf {
-    if let Ok(d) = std::env::var("ACTIVEFIBER_CACHE") {
-        return PathBuf::from(d);
-    }
-    let base = std::env::var("XDG_CACHE_HOME").map(PathBuf::from).unwrap_or_else(|_| {
-        Path::new(&std::env::var("HOME").unwrap_or_else(|_| ".".into())).join(".cache")
-    });
-    base.join("activefiber")
 }
 
 #[cfg(test)]

@@ -71,7 +71,7 @@ pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> 
     }
     let s = opts.spacing_h;
     if !(s.is_finite() && s > 0.0 && s <= MAX_SPACING_H) {
-        return Err(SphereError::Invalid { name: "marker_spacing", value: format!("{} ({s} h)", s * h), allowed: format!("a spacing in (0, {MAX_SPACING_H} h] = (0, {}]", MAX_SPACING_H * h) });
+        return Err(SphereError::Invalid { name: "marker_spacing", value: format!("{s} (in grid spacings h; {} in length)", s * h), allowed: format!("a spacing in (0, {MAX_SPACING_H}] grid spacings") });
     }
     if !(opts.inset_h.is_finite() && (-2.0..=2.0).contains(&opts.inset_h)) {
         return Err(SphereError::Invalid { name: "inset", value: opts.inset_h.to_string(), allowed: "a number of grid spacings in [-2, 2] (negative: markers outside the radius)".into() });

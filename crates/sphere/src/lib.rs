@@ -17,10 +17,11 @@ mod markers;
 mod mobility;
 mod spd;
 
-pub use cache::{default_dir, CacheKey, FactorCache, Lookup};
+pub use cache::{CacheKey, FactorCache};
+use cache::Lookup;
 pub use constrained::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
-pub use domain::{available_memory, factor_key, matrix_bytes, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
+pub use domain::{factor_key, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
 pub use error::SphereError;
-pub use mobility::{form as form_mobility, form_with as form_mobility_with, Formation, Operator};
+pub use mobility::{form_with as form_mobility_with, Formation, Operator};
 pub use markers::Markers;
 pub use spd::SpdFactor;

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+from activefiber.tensors import SYM_INDEX as SYM
 
 
 def numpy_step(q, h, dt, sigma_a, d_t, d_r, table, grid):
