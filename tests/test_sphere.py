@@ -117,6 +117,37 @@ def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
     assert fourth.info["stokes"]["from_cache"] is True
 
 
+INTERRUPTED_FORMATION = """
+import sys
+from activefiber.grid import PeriodicGrid, SphereDomain
+dom = SphereDomain(PeriodicGrid(64, 2.4), cache_dir=sys.argv[1])
+print("forming", flush=True)
+dom.prepare()  # minutes of column solves at n = 64
+print("formed", flush=True)
+"""
+
+
+def test_ctrl_c_during_matrix_formation_stops_at_once_and_caches_nothing(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cache = tmp_path / "cache"
+    p = subprocess.Popen([sys.executable, "-c", INTERRUPTED_FORMATION, str(cache)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "forming"
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    out, err = p.communicate(timeout=120)
+    waited = time.monotonic() - sent
+    assert "formed" not in out and "KeyboardInterrupt" in err, (out, err)
+    # the formation alone takes ~50 s at n = 64 on 2 idle cores; stopping takes one column
+    assert waited < 10.0, waited
+    assert not cache.exists() or not any(cache.iterdir())
+
+
 def test_bad_scenes_and_arguments_raise_value_error_before_formation():
     grid = PeriodicGrid(24, BOX)
     for spacing in (0.0, -0.1, 4.01):

@@ -111,8 +111,13 @@ def _cmd_run(args) -> int:
         print(f"activefiber: the run stopped: {e}\nEvery frame before it is kept in {sim.path}.", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"\nactivefiber: interrupted; checkpoint written. Continue with --resume ({args.output or scene.output.path}).",
-              file=sys.stderr)
+        target = args.output or scene.output.path
+        if sim.stepper is None:  # during the build: the sphere's matrices were being formed
+            print(f"\nactivefiber: interrupted before the first step (nothing was cached); "
+                  f"run again with --resume to start over ({target}).", file=sys.stderr)
+        else:
+            print(f"\nactivefiber: interrupted; checkpoint written. Continue with --resume ({target}).",
+                  file=sys.stderr)
         return 130
     print(f"activefiber: done in {time.perf_counter() - t0:.1f} s. Output: {path} (open it with "
           f"activefiber.open_run({str(path)!r}) or in ParaView via {path.with_suffix('.xdmf')})", file=sys.stderr)

@@ -2,7 +2,7 @@
 //! `activefiber-sphere`).
 
 use crate::arrays::{check_shape, f64_array};
-use crate::call::detached;
+use crate::call::{detached, detached_interruptible};
 use crate::grid::PyPeriodicGrid;
 use activefiber_sphere::{DomainOptions, FactorInfo, SphereDomain, SphereError};
 use ndarray::{Array2, Array3, Array4, ArrayD, IxDyn};
@@ -72,12 +72,12 @@ impl PySphereDomain {
 
     /// Build (or load) the Stokes factor now.
     fn prepare_stokes(&self, py: Python<'_>) -> PyResult<()> {
-        detached(py, || self.lock().prepare_stokes().map(|_| ()))
+        detached_interruptible(py, || self.lock().prepare_stokes().map(|_| ()))
     }
 
     /// Build (or load) the Helmholtz factor for `kappa` now.
     fn prepare_helmholtz(&self, py: Python<'_>, kappa: f64) -> PyResult<()> {
-        detached(py, || self.lock().prepare_helmholtz(kappa).map(|_| ()))
+        detached_interruptible(py, || self.lock().prepare_helmholtz(kappa).map(|_| ()))
     }
 
     /// `{"nb", "stokes": {...} | None, "helmholtz": {kappa: {...}}}`.
@@ -106,7 +106,7 @@ impl PySphereDomain {
         let f = f64_array(f, "f")?;
         check_shape("f", f.shape(), &[Some(3), Some(n), Some(n), Some(n)], &format!("(3, {n}, {n}, {n})"))?;
         let fs = f.as_slice().expect("checked contiguous");
-        let (u, q) = detached(py, || {
+        let (u, q) = detached_interruptible(py, || {
             let mut u = Array4::<f64>::zeros((3, n, n, n));
             let mut q = Array3::<f64>::zeros((n, n, n));
             self.lock().solve_stokes(fs, u.as_slice_mut().unwrap(), Some(q.as_slice_mut().unwrap()))?;
@@ -133,7 +133,7 @@ impl PySphereDomain {
         let what = if shape.len() == 4 { format!("({nb}, {c}): one column per field") } else { format!("({nb},)") };
         check_shape("boundary_values", b.shape(), &want, &what)?;
         let (gs, bs) = (g.as_slice().expect("checked contiguous"), b.as_slice().expect("checked contiguous"));
-        let phi = detached(py, || {
+        let phi = detached_interruptible(py, || {
             let mut phi = ArrayD::<f64>::zeros(IxDyn(&shape));
             self.lock().solve_helmholtz(gs, kappa, bs, phi.as_slice_mut().unwrap())?;
             Ok::<_, SphereError>(phi)

@@ -2,7 +2,7 @@
 //! into the engine's typed [`StepConfig`] and makes one detached call that assembles it.
 
 use crate::arrays::f64_array;
-use crate::call::detached;
+use crate::call::{detached, detached_interruptible};
 use crate::closure::PyBinghamClosure;
 use activefiber_engine::{DomainConfig, FiberConfig, StepConfig, Stepper, SuspensionConfig, SuspensionParams, TangentField};
 use activefiber_fiber::FiberParams;
@@ -104,7 +104,7 @@ impl PyStepper {
             DomainConfig::Sphere { options, .. } => Some(options.radius),
             DomainConfig::Periodic => None,
         };
-        let (stepper, factors) = detached(py, move || config.build())?;
+        let (stepper, factors) = detached_interruptible(py, move || config.build())?;
         let info = PyDict::new(py);
         if let Some(r) = radius {
             info.set_item("radius", r)?;

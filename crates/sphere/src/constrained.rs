@@ -45,6 +45,11 @@ pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Marker
     }
     let m = form(grid, kernel, &markers.points, op)?;
     let f = SpdFactor::new(m, tikhonov)?;
+    // an interrupt during the factorization (which cannot stop midway) is honoured here, before
+    // anything is cached
+    if crate::interrupt::requested() {
+        return Err(SphereError::Interrupted);
+    }
     if let Some((cache, key)) = &cache {
         cache.store(key, &f)?;
     }

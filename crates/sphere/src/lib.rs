@@ -13,6 +13,7 @@ mod cache;
 mod constrained;
 mod domain;
 mod error;
+pub mod interrupt;
 mod markers;
 mod mobility;
 mod spd;

@@ -200,6 +200,9 @@ pub fn form_with(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Op
         let Worker { solver, point, rhs, sol, column, dfts } = &mut *w;
         let mut unit = vec![0.0; c];
         for (j, dst) in mine {
+            if crate::interrupt::requested() {
+                return; // the caller reports it; the matrix is dropped
+            }
             let (marker, comp) = (j / c, j % c);
             let x = &points[3 * marker..3 * marker + 3];
             match method {
@@ -219,6 +222,9 @@ pub fn form_with(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Op
             dst.copy_from_slice(column);
         }
     });
+    if crate::interrupt::requested() {
+        return Err(SphereError::Interrupted);
+    }
     Ok(m)
 }
 

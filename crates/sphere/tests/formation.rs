@@ -33,7 +33,7 @@ fn test_bad_scenes_are_refused_before_formation() {
     let bad_spacing = |s: f64| domain(24, 3.0, DomainOptions { spacing_h: s, ..Default::default() });
     for s in [0.0, -1.0, 4.01, f64::NAN] {
         let e = bad_spacing(s).err().expect("refused").to_string();
-        assert!(e.contains("marker_spacing") && e.contains("(0, 4 h]"), "{e}");
+        assert!(e.contains("marker_spacing") && e.contains("(0, 4] grid spacings"), "{e}");
     }
     assert!(bad_spacing(4.0).is_ok());
     // radius 1 + 3h (bkp6 support) must stay inside the half box 1.1
