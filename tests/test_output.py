@@ -221,3 +221,30 @@ def test_resume_follows_the_scene_content_not_its_name_and_names_the_fields_that
     changed = dict(d, suspension=dict(d["suspension"], D_R=0.002))
     with pytest.raises(ValueError, match=r"suspension\.D_R: stored 0\.001, now 0\.002"):
         Simulation(Scene.from_dict(changed), resume=True, cache_dir=False).build()
+
+
+@pytest.mark.parametrize("fraction", [0.9999, 0.95, 0.5, 0.005])
+def test_a_cut_run_file_is_refused_at_once_by_reader_resume_and_command_line(tmp_path, fraction):
+    import time
+
+    from activefiber.output import DamagedRunError
+
+    path = tmp_path / "run.h5"
+    w = RunWriter(path, LAYOUT, "name = 'x'\n", "0.1.0")
+    for i in range(40):
+        w.write_frame(i, 0.1 * i, frame(i))
+    w.write_checkpoint(39, 3.9, {"X": np.ones((5, 3)), "Q": np.zeros((6, 4, 4, 4))})
+    w.close()
+    size = path.stat().st_size
+    data = path.read_bytes()
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(data[: max(64, int(fraction * size))])  # keeps the superblock
+    t0 = time.monotonic()
+    with pytest.raises(DamagedRunError, match=rf"damaged: {max(64, int(fraction * size))} bytes on disk of the {size}"):
+        open_run(cut)
+    with pytest.raises(DamagedRunError):
+        RunWriter(cut, LAYOUT, "name = 'x'\n", "0.1.0", resume=True)
+    assert time.monotonic() - t0 < 5.0  # the 5 re-checks take 1.6 s; no search through the file
+    assert cut.stat().st_size == max(64, int(fraction * size))  # left untouched
+    with open_run(path) as run:  # the intact original still reads
+        assert run.frames == 40

@@ -25,6 +25,7 @@ to the last complete frame, and whose newest valid checkpoint a resumed run rest
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import h5py
@@ -78,6 +79,65 @@ class NoCheckpointError(ValueError):
     """A run file to resume holds no complete checkpoint (the run was killed before its first)."""
 
 
+class DamagedRunError(ValueError):
+    """A run file that is shorter than HDF5's own record of its end: cut by an interrupted copy,
+    a full disk or a crash of the storage. Its data cannot be trusted and it is not read."""
+
+
+#: HDF5's file signature; the superblock sits at 0 or at a power of two from 512 on.
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _end_of_file_address(path: Path) -> tuple[int, int] | None:
+    """(superblock offset, end-of-file address) from the HDF5 superblock, or None if unknown."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        base = 0
+        while base + 64 <= size:
+            f.seek(base)
+            head = f.read(64)
+            if head[:8] == _SIGNATURE:
+                break
+            base = 512 if base == 0 else 2 * base
+        else:
+            return None
+    version, offsets = head[8], head[13] if head[8] < 2 else head[9]
+    if offsets not in (4, 8):
+        return None
+    # the end-of-file address is the third address of version 2/3 superblocks (after the base
+    # and extension addresses), the third of version 0/1 too, after their fixed fields
+    start = {0: 24, 1: 28, 2: 12, 3: 12}.get(version)
+    if start is None:
+        return None
+    at = start + 2 * offsets
+    return base, int.from_bytes(head[at:at + offsets], "little")
+
+
+def check_intact(path, retries: int = 5, wait: float = 0.2) -> None:
+    """Raise :class:`DamagedRunError` if the file is shorter than the end HDF5 recorded for it.
+
+    HDF5 checks this itself, except when a file is opened for SWMR reading (as run files are, so
+    that they can be read while written): a cut file then reads missing rows as zeros or makes
+    the library search for minutes. A live writer keeps the recorded end and the size equal at
+    every flush; the check is repeated a few times ``wait`` apart so a flush in progress is not
+    mistaken for damage.
+    """
+    path = Path(path)
+    for attempt in range(retries):
+        found = _end_of_file_address(path)
+        if found is None:
+            return
+        base, end = found
+        size = path.stat().st_size
+        if size >= base + end:
+            return
+        if attempt < retries - 1:
+            time.sleep(wait)
+    raise DamagedRunError(f"{path}: damaged: {size} bytes on disk of the {base + end} HDF5 recorded "
+                          "(the file was cut, e.g. by an interrupted copy or a full disk); it is not read. "
+                          "Use a complete copy, or --overwrite to start the run again")
+
+
 class OutputExistsError(FileExistsError):
     """The output file exists and neither resume nor overwrite was asked for."""
 
@@ -125,6 +185,7 @@ class RunWriter:
         self.layout = layout
         self.time_name = "time"
         if resume:
+            check_intact(self.path)
             self.f = _open_for_append(self.path)
             self._check_compatible(scene_toml)
             self.time_name = time_name(self.f)  # a format-1 file keeps its layout
@@ -287,6 +348,7 @@ class Run:
         self.path = Path(path)
         if not h5py.is_hdf5(self.path):
             raise ValueError(f"{self.path}: not an activefiber run file (not even HDF5)")
+        check_intact(self.path)
         self.f = h5py.File(self.path, "r", libver="latest", swmr=True)
         if self.f.attrs.get("format") != FORMAT:
             self.f.close()
