@@ -129,7 +129,7 @@ MUTATIONS = (
     m("I2", "6-point kernel parameter K, +1%", "crates/ib/src/kernels/bkp6.rs",
       ("pub const K: f64 = 59.0 / 60.0 - 0.269_258_240_356_725_2;", "pub const K: f64 = 1.01 * (59.0 / 60.0 - 0.269_258_240_356_725_2);")),
     # closure
-    m("C1", "closure contraction, off-diagonal eigenframe terms, ×1.05", "crates/closure/src/closure.rs",
+    m("C1", "closure contraction, off-diagonal eigenframe terms, ×1.05", "crates/closure/src/closure/point.rs",
       ("let b01 = s[0][1] * 2.0 * a01;", "let b01 = s[0][1] * 2.1 * a01;")),
     # Python: scene-derived physics
     m("P1", "fiber length from φ = π r_h² L / (4π/3), ×1.2", "python/activefiber/fiber.py",

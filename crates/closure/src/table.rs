@@ -6,9 +6,18 @@
 //! `python/activefiber/closure/table.py`, which writes them). The remaining `S_iijj` follow from
 //! `Σ_j S_iijj = μ_i`, so the trace identities hold to round-off and `Q = I/3` gives the isotropic
 //! tensor exactly.
+//!
+//! Here: the table, its construction and the per-point steps (locate, assemble); the patch
+//! lookup along one variable is in [`axis`], the Chebyshev sums on a patch in [`series`].
 
 use crate::error::ClosureError;
-use crate::simd::{Quad, Real};
+use crate::simd::Real;
+
+mod axis;
+mod series;
+
+use axis::Axis;
+use series::{row_len, terms, Fixed, Runtime};
 
 /// Largest supported polynomial degree per variable.
 pub const MAX_DEGREE: usize = 63;
@@ -76,153 +85,6 @@ fn check_breaks(name: &'static str, b: &[f64]) -> Result<(), ClosureError> {
     }
 }
 
-/// Chebyshev values `T_0(x) .. T_{n-1}(x)`.
-#[inline(always)]
-fn chebyshev<T: Real, const N: usize>(x: T, n: usize) -> [T; N] {
-    let mut t = [T::splat(0.0); N];
-    t[0] = T::splat(1.0);
-    if n > 1 {
-        t[1] = x;
-    }
-    let x2 = x * 2.0;
-    for i in 2..n {
-        t[i] = x2.mul_add(t[i - 1], -t[i - 2]);
-    }
-    t
-}
-
-/// Terms `j` kept in row `i` of the triangle `i + j <= d` of an `n x n` table.
-#[inline(always)]
-const fn row_len(n: usize, d: usize, i: usize) -> usize {
-    if i > d {
-        0
-    } else if d + 1 - i < n {
-        d + 1 - i
-    } else {
-        n
-    }
-}
-
-/// Terms kept per patch.
-const fn terms(n: usize, d: usize) -> usize {
-    let mut t = 0;
-    let mut i = 0;
-    while i < n {
-        t += row_len(n, d, i);
-        i += 1;
-    }
-    t
-}
-
-/// The size of a patch's series: `n` values per variable, the terms `i + j <= d`. A trait so
-/// that the shipped sizes are compile-time constants (the loops unroll) and the same code
-/// serves any other table at run time.
-trait Shape: Copy {
-    fn n(self) -> usize;
-    fn d(self) -> usize;
-}
-
-#[derive(Clone, Copy)]
-struct Fixed<const N: usize, const D: usize>;
-
-impl<const N: usize, const D: usize> Shape for Fixed<N, D> {
-    #[inline(always)]
-    fn n(self) -> usize {
-        N
-    }
-    #[inline(always)]
-    fn d(self) -> usize {
-        D
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Runtime {
-    n: usize,
-    d: usize,
-}
-
-impl Shape for Runtime {
-    #[inline(always)]
-    fn n(self) -> usize {
-        self.n
-    }
-    #[inline(always)]
-    fn d(self) -> usize {
-        self.d
-    }
-}
-
-/// Bounds of the uniform lookup grid that maps a coordinate to its patch without a search:
-/// the grid is refined (by powers of two, so that `x * cells` is exact) until no cell holds more
-/// than one breakpoint, which makes the lookup one branch-free step; past the largest size, a
-/// cell may hold several and the lookup walks them.
-const MIN_CELLS: usize = 1024;
-const MAX_CELLS: usize = 1 << 16;
-
-/// Breakpoints of one variable with a uniform lookup grid over [0, 1].
-#[derive(Debug, Clone)]
-struct Axis {
-    breaks: Vec<f64>,
-    /// `breaks[i + 1]`, and infinity for the last patch, so the step past it is never taken.
-    next: Vec<f64>,
-    /// `2 / (breaks[i + 1] - breaks[i])`, so the lookup needs no division.
-    scale: Vec<f64>,
-    /// `first[c]`: the patch containing `c / cells`.
-    first: Vec<u16>,
-    cells: usize,
-    /// Every cell meets at most two patches (one step from `first` suffices).
-    one_step: bool,
-}
-
-impl Axis {
-    fn new(breaks: &[f64]) -> Self {
-        let last = breaks.len() - 2;
-        let patch_of = |x: f64| (breaks.partition_point(|&v| v <= x).clamp(1, last + 1) - 1) as u16;
-        let mut cells = MIN_CELLS;
-        let (first, one_step) = loop {
-            let first: Vec<u16> = (0..=cells).map(|c| patch_of(c as f64 / cells as f64)).collect();
-            let one_step = first.windows(2).all(|w| w[1] <= w[0] + 1);
-            if one_step || cells == MAX_CELLS {
-                break (first[..cells].to_vec(), one_step);
-            }
-            cells *= 2;
-        };
-        let scale = breaks.windows(2).map(|w| 2.0 / (w[1] - w[0])).collect();
-        let next = (0..=last).map(|i| if i < last { breaks[i + 1] } else { f64::INFINITY }).collect();
-        Axis { breaks: breaks.to_vec(), next, scale, first, cells, one_step }
-    }
-
-    fn patches(&self) -> usize {
-        self.breaks.len() - 1
-    }
-
-    /// Patch index and local coordinate in [-1, 1] of every lane of `x` (in [0, 1]).
-    #[inline(always)]
-    fn locate<T: Real>(&self, x: T) -> ([usize; MAX_LANES], T) {
-        // The lookup cell of x clamped into [0, 1] (a NaN to 0); exact, `cells` being a power of 2.
-        let cell = x.max(T::splat(0.0)).min(T::splat(1.0)) * self.cells as f64;
-        let (mut patch, mut lo, mut scale) = ([0usize; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
-        for l in 0..T::LANES {
-            let (xl, cl) = (x.lane(l), cell.lane(l));
-            // SAFETY: 0 <= cl <= cells, finite, so the conversion is exact and in range.
-            let c = (unsafe { cl.to_int_unchecked::<u32>() } as usize).min(self.cells - 1);
-            let mut i = self.first[c] as usize;
-            if self.one_step {
-                i += (xl >= self.next[i]) as usize;
-            } else {
-                while xl >= self.next[i] {
-                    i += 1;
-                }
-            }
-            (patch[l], lo[l], scale[l]) = (i, self.breaks[i], self.scale[i]);
-        }
-        // SAFETY: `T::LANES <= MAX_LANES` values.
-        let (lo, scale) = unsafe { (T::load(lo.as_ptr()), T::load(scale.as_ptr())) };
-        (patch, ((x - lo) * scale - 1.0).clamp(-1.0, 1.0))
-    }
-}
-
 impl MomentTable {
     /// Build from the arrays of the coefficient file: breakpoints in r and s (from 0 to 1,
     /// increasing), the degree, and `coeffs` in C order `(patches_r, patches_s, 3, degree+1, degree+1)`.
@@ -265,86 +127,6 @@ impl MomentTable {
             }
         }
         Ok(MomentTable { r_axis: Axis::new(r_breaks), s_axis: Axis::new(s_breaks), n, total_degree, block, coeffs: Aligned::new(&packed) })
-    }
-
-    /// `Σ_{i+j<=D} c_kij T_i(x) T_j(y)` for k = 0, 1, 2 at lane `l` of the Chebyshev values
-    /// `tx[i] = T_i(x)`, `ty[j] = T_j(y)` (lanes as stored by [`lanes`]), on the patch whose
-    /// terms start at `c`, the three moments of a term in one [`Quad`].
-    ///
-    /// # Safety
-    /// `c` must point at a patch of `PAD * terms(N, D)` values.
-    #[inline(always)]
-    unsafe fn point_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, tx: &[T; N], ty: &[T; N], l: usize) -> [f64; 3] {
-        type Q<T> = <T as Real>::Quad;
-        let (n, d) = (shape.n(), shape.d());
-        let mut g = Q::<T>::zero();
-        let mut t = 0;
-        for i in 0..n {
-            let mut acc = Q::<T>::zero();
-            for j in 0..row_len(n, d, i) {
-                acc = acc.add_mul(unsafe { Q::<T>::load(c.add(PAD * (t + j))) }, ty[j].lane(l));
-            }
-            g = g.add_mul(acc, tx[i].lane(l));
-            t += row_len(n, d, i);
-        }
-        g.first3()
-    }
-
-    /// The same sum for every lane of `T` on one patch they all share (the usual case on a grid,
-    /// where neighbouring points have nearby Q), vectorized over the lanes with the coefficients
-    /// broadcast. Per lane the operations and their order are those of `point_sum`, so the
-    /// result is bitwise equal.
-    ///
-    /// # Safety
-    /// As `point_sum`.
-    #[inline(always)]
-    unsafe fn shared_sum<T: Real, S: Shape, const N: usize>(shape: S, c: *const f64, tx: &[T; N], ty: &[T; N]) -> [T; 3] {
-        let (n, d) = (shape.n(), shape.d());
-        let zero = T::splat(0.0);
-        let mut g = [zero; 3];
-        // One moment at a time: the `ty` vectors, one accumulator and the sum then fit in the
-        // registers (all three moments at once spilled, and cost more than the point sums).
-        for k in 0..3 {
-            let mut t = 0;
-            for i in 0..n {
-                let mut acc = zero;
-                for j in 0..row_len(n, d, i) {
-                    acc = T::splat(unsafe { *c.add(PAD * (t + j) + k) }).mul_add(ty[j], acc);
-                }
-                g[k] = acc.mul_add(tx[i], g[k]);
-                t += row_len(n, d, i);
-            }
-        }
-        g
-    }
-
-    /// The sums for all lanes of one located vector, each at the patch starting at `bases[l]`;
-    /// `N` bounds the degree.
-    #[inline(always)]
-    fn sums<T: Real, S: Shape, const N: usize>(&self, shape: S, at: &Located<T>) -> [T; 3] {
-        debug_assert!(shape.n() <= N && PAD * terms(shape.n(), shape.d()) == self.block);
-        let bases = &at.bases;
-        debug_assert!(bases[..T::LANES].iter().all(|&b| b + self.block <= self.coeffs.len()));
-        let tx: [T; N] = chebyshev(at.x, shape.n());
-        let ty: [T; N] = chebyshev(at.y, shape.n());
-        let c = self.coeffs.as_ptr();
-        // SAFETY: every base is `patch * block` for a patch index from `Axis::locate` (below the
-        // patch count), and `coeffs` holds `patches * block` values (`MomentTable::new`).
-        unsafe {
-            if T::LANES > 1 && bases[1..T::LANES].iter().all(|&b| b == bases[0]) {
-                Self::shared_sum::<T, S, N>(shape, c.add(bases[0]), &tx, &ty)
-            } else {
-                let mut g = [[0.0; MAX_LANES]; 3];
-                for l in 0..T::LANES {
-                    let gl = Self::point_sum::<T, S, N>(shape, c.add(bases[l]), &tx, &ty, l);
-                    for k in 0..3 {
-                        g[k][l] = gl[k];
-                    }
-                }
-                // SAFETY: `T::LANES <= MAX_LANES` values.
-                [T::load(g[0].as_ptr()), T::load(g[1].as_ptr()), T::load(g[2].as_ptr())]
-            }
-        }
     }
 
     /// The patch and local coordinates of every lane of `mu` (feasible, ordered eigenvalues).
@@ -479,27 +261,6 @@ pub(crate) mod tests {
         let mu = [0.5, 0.3, 0.2];
         let r = 1.0 - 3.0 * 0.2;
         assert!((t.moments(mu)[0][0] - (0.2 + r * (2.0 * r - 1.0))).abs() < 1e-15);
-    }
-
-    #[test]
-    fn lookup_finds_the_patch_of_every_coordinate() {
-        // A mesh graded like the shipped one (one step from the grid suffices) and one with two
-        // breakpoints inside one cell of the finest grid (the lookup walks).
-        let graded: Vec<f64> = (0..=8).map(|i| i as f64 * 0.75 / 8.0).chain((1..18).map(|k| 1.0 - 0.25 * 0.5f64.powf(k as f64 / 2.0))).chain([1.0]).collect();
-        let steep = vec![0.0, 0.3, 0.5, 0.5 + 1e-6, 0.5 + 2e-6, 0.9999, 0.99999, 1.0];
-        for (breaks, one_step) in [(graded, true), (steep, false)] {
-            let axis = Axis::new(&breaks);
-            assert_eq!(axis.one_step, one_step);
-            let probes = (0..=20000).map(|k| 1.0 - (k as f64 / 20000.0).powi(4)).chain((0..=100).map(|k| 0.5 + k as f64 * 3e-8)).chain(breaks.iter().copied());
-            for x in probes {
-                let (i, local) = axis.locate(x);
-                let i = i[0];
-                assert!(breaks[i] <= x && (x < breaks[i + 1] || i == breaks.len() - 2), "{x} -> {i}");
-                assert!((-1.0..=1.0).contains(&local));
-            }
-            let (i, local) = axis.locate(f64::NAN);
-            assert!(i[0] == 0 && local.is_nan());
-        }
     }
 
     #[test]
