@@ -124,7 +124,7 @@ MUTATIONS = (
     m("G4", "advection stencil, ×1.05", "crates/grid/src/operators.rs",
       ("let w = 0.5 / (2.0 * grid.h());", "let w = 0.525 / (2.0 * grid.h());")),
     # immersed boundary
-    m("I1", "spreading weights, ×1.05", "crates/ib/src/spreader.rs",
+    m("I1", "spreading weights, ×1.05", "crates/ib/src/spreader/spreading.rs",
       ("let scale = self.grid.h().powi(-3);", "let scale = 1.05 * self.grid.h().powi(-3);")),
     m("I2", "6-point kernel parameter K, +1%", "crates/ib/src/kernels/bkp6.rs",
       ("pub const K: f64 = 59.0 / 60.0 - 0.269_258_240_356_725_2;", "pub const K: f64 = 1.01 * (59.0 / 60.0 - 0.269_258_240_356_725_2);")),

@@ -8,11 +8,21 @@
 //! then point order within the tile) that depends on the grid and kernel only, never on the
 //! number of threads or the scheduling. Interpolation only reads the field and is parallel
 //! over points.
+//!
+//! Here: the placement, the spreader's weights and tiles (built by [`Spreader::set_points`]) and
+//! the index helpers both directions share; spreading is in [`spreading`], interpolation in
+//! [`interpolation`].
 
 use crate::kernels::{Kernel, MAX_WIDTH};
 use crate::IbError;
 use activefiber_grid::{Grid, NodeKind};
 use rayon::prelude::*;
+
+mod interpolation;
+mod spreading;
+
+pub use interpolation::interpolate;
+pub use spreading::spread;
 
 /// Where the components of spread values live on the MAC grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -224,62 +234,6 @@ impl Spreader {
         Ok(())
     }
 
-    /// `out = S[w Φ]`: spread `values` (`len() × c`, row-major) times the optional per-point
-    /// `weights` into `out` (`c × n³`, overwritten). Each node of `out` is
-    /// `Σ_m w_m Φ_m δ_h(x - X_m)` with `δ_h = h⁻³ φφφ`.
-    pub fn spread(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
-        self.check_field("field", out.len(), c)?;
-        out.par_iter_mut().with_min_len(4096).for_each(|v| *v = 0.0);
-        self.spread_add(values, c, weights, out)
-    }
-
-    /// `out += S[w Φ]`, as [`Spreader::spread`] but accumulating (e.g. fiber forces and sphere
-    /// multipliers into one force field).
-    pub fn spread_add(&self, values: &[f64], c: usize, weights: Option<&[f64]>, out: &mut [f64]) -> Result<(), IbError> {
-        self.check_components(c)?;
-        self.check_rows("values", values.len(), c)?;
-        if let Some(w) = weights {
-            self.check_len("weights", w.len(), self.npoints, || "one weight per point".into())?;
-        }
-        self.check_field("field", out.len(), c)?;
-        let ptr = FieldPtr(out.as_mut_ptr());
-        let scale = self.grid.h().powi(-3);
-        for ids in &self.colour_tiles {
-            ids.par_iter().for_each(|&t| {
-                let n = self.grid.n();
-                for pos in self.start[t * n]..self.start[(t + 1) * n] {
-                    let i = self.members[pos] as usize;
-                    let wm = scale * weights.map_or(1.0, |w| w[i]);
-                    // SAFETY: `ptr` points to `c * size` doubles; every index below is
-                    // `comp * size + idx` with `idx < size`. Tiles of one colour are separated
-                    // by a full tile (>= width cells) along x or y, and a point touches only
-                    // nodes within width/2 cells of its own tile, so concurrent tasks write
-                    // disjoint nodes.
-                    unsafe { self.spread_point(ptr.get(), pos, &values[i * c..(i + 1) * c], wm) };
-                }
-            });
-        }
-        Ok(())
-    }
-
-    /// `out = S*[field]`: interpolate `field` (`c × n³`) to every point, `out` (`len() × c`).
-    /// Each value is `Σ_x u(x) φφφ`, the exact adjoint of [`Spreader::spread`] in the sense
-    /// `<S F, u>_grid h³ = <F, S* u>`.
-    pub fn interpolate(&self, field: &[f64], c: usize, out: &mut [f64]) -> Result<(), IbError> {
-        self.check_components(c)?;
-        self.check_field("field", field.len(), c)?;
-        self.check_rows("out", out.len(), c)?;
-        // In sorted (tile) order for locality; each point's output row is written by one task.
-        let ptr = FieldPtr(out.as_mut_ptr());
-        self.members.par_iter().enumerate().with_min_len(256).for_each(|(pos, &i)| {
-            // SAFETY: `members` is a permutation of 0..len(), so rows `i` are disjoint, and
-            // `out` holds `len() * c` doubles.
-            let o = unsafe { std::slice::from_raw_parts_mut(ptr.get().add(i as usize * c), c) };
-            self.interpolate_point(field, pos, o);
-        });
-        Ok(())
-    }
-
     /// Length check; the description is only formatted on error (no allocation per call).
     fn check_len(&self, name: &'static str, got: usize, expected: usize, what: impl FnOnce() -> String) -> Result<(), IbError> {
         if got == expected {
@@ -314,47 +268,6 @@ impl Spreader {
         }
         (w, f)
     }
-
-    /// # Safety
-    /// `field` must point to `c * n³` doubles that no other thread touches near point `i`.
-    #[inline]
-    unsafe fn spread_point(&self, field: *mut f64, i: usize, v: &[f64], scale: f64) {
-        let size = self.grid.size();
-        match self.placement {
-            Placement::Nodes(_) => {
-                let (w, f) = self.stencil(i, 0);
-                // SAFETY: forwarded from the caller.
-                unsafe { dispatch_splat(self.kernel.width(), self.grid.n(), field, size, w, f, v, scale) };
-            }
-            Placement::Faces => {
-                for (comp, vc) in v.iter().enumerate() {
-                    let (w, f) = self.stencil(i, comp);
-                    // SAFETY: component `comp` starts `comp * size` doubles in.
-                    unsafe {
-                        let base = field.add(comp * size);
-                        dispatch_splat(self.kernel.width(), self.grid.n(), base, size, w, f, std::slice::from_ref(vc), scale)
-                    };
-                }
-            }
-        }
-    }
-
-    #[inline]
-    fn interpolate_point(&self, field: &[f64], i: usize, out: &mut [f64]) {
-        let (n, size, p) = (self.grid.n(), self.grid.size(), self.kernel.width());
-        match self.placement {
-            Placement::Nodes(_) => {
-                let (w, f) = self.stencil(i, 0);
-                gather(p, n, field, size, w, f, out);
-            }
-            Placement::Faces => {
-                for comp in 0..3 {
-                    let (w, f) = self.stencil(i, comp);
-                    gather(p, n, &field[comp * size..(comp + 1) * size], size, w, f, &mut out[comp..comp + 1]);
-                }
-            }
-        }
-    }
 }
 
 /// `i mod n` in `0..n`, without a division for indices already within one period of the box.
@@ -376,82 +289,6 @@ fn wrapped<const P: usize>(first: usize, n: usize) -> [usize; P] {
     idx
 }
 
-/// Add `scale * φφφ * v[comp]` to the `P³` nodes of one point, every component.
-///
-/// # Safety
-/// `field` must point to `v.len() * size` doubles, none of which another thread accesses for
-/// the nodes touched here.
-#[inline(always)]
-unsafe fn splat<const P: usize>(n: usize, field: *mut f64, size: usize, w: [&[f64]; 3], f: [usize; 3], v: &[f64], scale: f64) {
-    let (ix, iy) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n));
-    let wz: [f64; P] = std::array::from_fn(|k| w[2][k]);
-    let contiguous = f[2] + P <= n;
-    let iz = wrapped::<P>(f[2], n);
-    for a in 0..P {
-        let wa = scale * w[0][a];
-        for b in 0..P {
-            let wab = wa * w[1][b];
-            let row = (ix[a] * n + iy[b]) * n;
-            for (comp, &vc) in v.iter().enumerate() {
-                let q = wab * vc;
-                // SAFETY: `row + iz[k] < size` (and `row + f[2] + P <= row + n <= size` on the
-                // contiguous path) and `comp < v.len()`; exclusivity from the caller.
-                unsafe {
-                    let base = field.add(comp * size + row);
-                    if contiguous {
-                        let dst = &mut *(base.add(f[2]) as *mut [f64; P]);
-                        for k in 0..P {
-                            dst[k] += q * wz[k];
-                        }
-                    } else {
-                        for k in 0..P {
-                            *base.add(iz[k]) += q * wz[k];
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// `out[comp] = Σ φφφ field[comp]` over the `P³` nodes of one point.
-///
-/// Sums `Σ_{ab} wx_a wy_b u[a][b][k]` into `P` independent accumulators per component and
-/// contracts with `wz` at the end, so the loop is not one long dependency chain.
-#[inline(always)]
-fn gather_p<const P: usize>(n: usize, field: &[f64], size: usize, w: [&[f64]; 3], f: [usize; 3], out: &mut [f64]) {
-    let (ix, iy, iz) = (wrapped::<P>(f[0], n), wrapped::<P>(f[1], n), wrapped::<P>(f[2], n));
-    let contiguous = f[2] + P <= n;
-    let mut acc = [[0.0f64; P]; 6];
-    for chunk in 0..out.len().div_ceil(6) {
-        let comps = (6 * chunk)..(6 * chunk + 6).min(out.len());
-        acc.iter_mut().for_each(|a| *a = [0.0; P]);
-        for a in 0..P {
-            for b in 0..P {
-                let wab = w[0][a] * w[1][b];
-                let row = (ix[a] * n + iy[b]) * n;
-                for (slot, comp) in comps.clone().enumerate() {
-                    let r = &field[comp * size + row..][..n];
-                    let acc = &mut acc[slot];
-                    if contiguous {
-                        let src: &[f64; P] = r[f[2]..f[2] + P].try_into().expect("P nodes");
-                        for k in 0..P {
-                            acc[k] += wab * src[k];
-                        }
-                    } else {
-                        for k in 0..P {
-                            acc[k] += wab * r[iz[k]];
-                        }
-                    }
-                }
-            }
-        }
-        for (slot, comp) in comps.enumerate() {
-            out[comp] = (0..P).map(|k| acc[slot][k] * w[2][k]).sum();
-        }
-    }
-}
-
 /// Monomorphize the per-point loops for every width a kernel may have.
 macro_rules! by_width {
     ($p:expr, $f:ident, $($arg:expr),*) => {
@@ -465,48 +302,4 @@ macro_rules! by_width {
     };
 }
 
-/// # Safety
-/// As for [`splat`].
-#[inline]
-unsafe fn dispatch_splat(p: usize, n: usize, field: *mut f64, size: usize, w: [&[f64]; 3], f: [usize; 3], v: &[f64], scale: f64) {
-    // SAFETY: forwarded.
-    unsafe { by_width!(p, splat, n, field, size, w, f, v, scale) }
-}
-
-#[inline]
-fn gather(p: usize, n: usize, field: &[f64], size: usize, w: [&[f64]; 3], f: [usize; 3], out: &mut [f64]) {
-    by_width!(p, gather_p, n, field, size, w, f, out)
-}
-
-/// One-shot `S[w Φ]` for `points` (`M × 3`) and `values` (`M × c`); returns the `c × n³` field.
-pub fn spread(
-    grid: Grid,
-    kernel: &'static dyn Kernel,
-    placement: Placement,
-    points: &[f64],
-    values: &[f64],
-    c: usize,
-    weights: Option<&[f64]>,
-) -> Result<Vec<f64>, IbError> {
-    let mut sp = Spreader::new(grid, kernel, placement);
-    sp.set_points(points)?;
-    let mut out = vec![0.0; c * grid.size()];
-    sp.spread(values, c, weights, &mut out)?;
-    Ok(out)
-}
-
-/// One-shot `S*[u]` of `field` (`c × n³`) at `points` (`M × 3`); returns `M × c` values.
-pub fn interpolate(
-    grid: Grid,
-    kernel: &'static dyn Kernel,
-    placement: Placement,
-    field: &[f64],
-    c: usize,
-    points: &[f64],
-) -> Result<Vec<f64>, IbError> {
-    let mut sp = Spreader::new(grid, kernel, placement);
-    sp.set_points(points)?;
-    let mut out = vec![0.0; c * sp.len()];
-    sp.interpolate(field, c, &mut out)?;
-    Ok(out)
-}
+pub(crate) use by_width;
