@@ -40,6 +40,7 @@
 //! in the order `xx, xy, xz, yy, yz, zz` (the grid's `SYM_COMPONENTS`).
 
 mod error;
+mod geometry;
 mod mechanics;
 mod relax;
 mod rng;
@@ -47,10 +48,8 @@ mod stability;
 mod walk;
 
 pub use error::FiberError;
-pub use mechanics::{
-    ghost_points, second_differences, segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics,
-    FiberParams, StretchStats,
-};
+pub use geometry::{ghost_points, second_differences, segment_midpoints, stretch_stats, tangents, StretchStats};
+pub use mechanics::{Energy, FiberMechanics, FiberParams};
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};
 pub use rng::SplitMix64;
 pub use stability::{euler_time_step_limit, EulerLimit};
@@ -58,7 +57,7 @@ pub use walk::random_walk;
 
 /// Number of points handled by one rayon task. Fixed, so partitions (and every reduction) are
 /// independent of the thread count; below one chunk the kernels run serially.
-pub const CHUNK: usize = 4096;
+pub(crate) const CHUNK: usize = 4096;
 
 /// Number of points `M + 1` of a flat point slice, checked.
 pub(crate) fn n_points(x: &[f64]) -> Result<usize, FiberError> {
