@@ -83,7 +83,7 @@ def test_t_end_sets_the_step_count():
 
 @pytest.mark.parametrize("data, field", [
     ({"domain": {"n": 0}}, "domain.n"),
-    ({"domain": {"length": 1e308}, "time": {"t_end": 1e308}}, "time.t_end"),
+    ({"domain": {"length": 1e308}, "time": {"t_end": 1e308}, "fiber": {"enabled": False}}, "time.t_end"),
     ({"time": {"steps": 10**12}}, "time.steps"),
     ({"output": {"path": ""}}, "output.path"),
     ({"output": {"path": "."}}, "output.path"),
@@ -107,3 +107,18 @@ def test_binary_and_deeply_nested_files_are_scene_errors(tmp_path):
     for name in ("binary.toml", "deep.toml"):
         with pytest.raises(SceneError):
             Scene.load(tmp_path / name)
+
+
+def test_scenes_that_cannot_fit_or_exceed_the_memory_are_refused_naming_the_field():
+    # volume fraction π r_h² L / (4π R³/3) with r_h = 1.4685 h, h = 3.4/32: L = 500 gives 9.13
+    with pytest.raises(SceneError, match=r"fiber.length = 500.0: fills 9.13 times the volume"):
+        Scene.from_dict({"fiber": {"length": 500.0}, "domain": {"n": 32, "length": 3.4}})
+    # the random walk needs ds < R/4: at n = 16 in a 3.4 box, ds_over_h = 1.9 gives ds = 0.40
+    with pytest.raises(SceneError, match=r"fiber.ds_over_h = 1.9: gives a walk step ds = 0.4037"):
+        Scene.from_dict({"fiber": {"ds_over_h": 1.9}, "domain": {"n": 16, "length": 3.4}})
+    # 1e8 tracers, a 2048³ grid, a fiber of 1e9 points: each more memory than a machine has
+    for data, name in [({"tracers": {"count": 10**12}}, "tracers.count"), ({"domain": {"n": 8192, "length": 2.4}}, "domain.n"),
+                       ({"fiber": {"ds_over_h": 1e-7}}, "fiber.ds_over_h")]:
+        with pytest.raises(SceneError, match=rf"{name} = .*GB, more than the .* GB this machine has available"):
+            Scene.from_dict(data)
+    assert Scene.builtin("paper-beta0.2").fiber_points() == 3518  # L = 65.95 at ds = h/2: M = 3517

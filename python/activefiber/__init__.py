@@ -50,9 +50,20 @@ def __getattr__(name):
 def set_num_threads(n: int) -> None:
     """Set the number of worker threads of the Rust engine (default: ``ACTIVEFIBER_NUM_THREADS``
     or all cores). Results do not depend on it beyond round-off."""
+    import os
+
     from . import _engine
 
-    _engine.set_num_threads(n)
+    import operator
+
+    most = 64 * (os.cpu_count() or 1)
+    try:
+        count = operator.index(n)
+    except TypeError:
+        count = None
+    if count is None or not 1 <= count <= most:
+        raise ValueError(f"n = {n!r} is not allowed; expected an integer in [1, {most}] (64 per core)")
+    _engine.set_num_threads(count)
 
 
 def get_num_threads() -> int:

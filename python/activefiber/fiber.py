@@ -231,6 +231,9 @@ def random_conformation(M: int, ds: float, radius: float = 1.0, seed: int = 0) -
         raise ValueError(f"M = {M!r} is not allowed; expected an integer number of segments >= 2")
     if int(seed) != seed or seed < 0:
         raise ValueError(f"seed = {seed!r} is not allowed; expected an integer >= 0")
+    from ._resources import require_memory
+
+    require_memory(24.0 * (M + 1), f"a random walk of M = {M} segments")
     return _engine.fiber_random_walk(int(M) + 1, float(ds), float(radius), int(seed) % 2**64)
 
 

@@ -46,6 +46,9 @@ class PeriodicGrid:
 
     def nodes(self, kind: str = "center") -> np.ndarray:
         """Coordinates of the nodes of ``kind``, shape ``(n, n, n, 3)``."""
+        from ._resources import require_memory
+
+        require_memory(24.0 * float(self.n) ** 3, f"nodes of a {self.n}³ grid")
         return self._core.nodes(kind)
 
     def solve_stokes(self, f: np.ndarray):

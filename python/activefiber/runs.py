@@ -39,8 +39,7 @@ def beta(run) -> float:
 def sphere_radius(run) -> float:
     """The confining radius (the sphere's, or 0.4 of the box side for a periodic scene, where
     the initial fiber is placed)."""
-    d = run.scene.domain
-    return float(d.radius if d.kind == "sphere" else 0.4 * d.length)
+    return float(run.scene.walk_radius())
 
 
 def _frames(run, which: str) -> np.ndarray:

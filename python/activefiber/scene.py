@@ -12,6 +12,7 @@ docstrings below and in ``docs/scenes.md``. Lengths are in units of the sphere r
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -25,6 +26,14 @@ from .errors import SceneError
 #: The most steps a run may take (t_end / dt): beyond it the step count is no longer exact in the
 #: run file's float64 times, and no run on one machine gets there.
 MAX_STEPS = 10**9
+
+
+@functools.lru_cache(maxsize=None)
+def _radius_over_h(kernel: str) -> float:
+    """The kernel's hydrodynamic radius in grid spacings, measured once (``ib.hydrodynamic_radius``)."""
+    from .ib import hydrodynamic_radius
+
+    return hydrodynamic_radius(kernel)
 
 
 def _spec(default, doc, check=None, choices=None):
@@ -284,6 +293,68 @@ class Scene:
         return "\n".join(lines) + "\n"
 
     # ---- derived quantities ---------------------------------------------------------------
+    def walk_radius(self) -> float:
+        """Radius of the ball the fiber's initial random walk and the tracers fill: the sphere,
+        or 0.4 of a periodic box's side."""
+        return self.domain.radius if self.domain.kind == "sphere" else 0.4 * self.domain.length
+
+    def fiber_points(self) -> int:
+        """Number of fiber points ``M + 1`` (0 without a fiber), from the length or from φ with
+        the kernel's hydrodynamic radius."""
+        if not self.fiber.enabled:
+            return 0
+        from .fiber import n_segments
+
+        return n_segments(self.fiber_length(), self.fiber.ds_over_h * self.domain.h) + 1
+
+    def fiber_length(self) -> float:
+        """The fiber's length: ``fiber.length``, or from φ (``L = φ (4π R³/3) / (π r_h²)``)."""
+        f = self.fiber
+        if f.length > 0:
+            return f.length
+        r_h = _radius_over_h(self.domain.kernel) * self.domain.h
+        radius = self.walk_radius()
+        return f.phi * (4.0 / 3.0) * radius * radius * radius / (r_h * r_h)  # products: inf, not OverflowError
+
+    def _size_problems(self, valid) -> list:
+        """A fiber that cannot fit, a walk step too long for its ball, and a scene larger than
+        the machine's memory, each named by the field that sets it."""
+        problems = []
+        d, f = self.domain, self.fiber
+        radius = self.walk_radius()
+        fiber_ok = f.enabled and valid("fiber.ds_over_h", "fiber.length", "fiber.phi", "domain.radius", "domain.kernel")
+        if fiber_ok:
+            ds = f.ds_over_h * d.h
+            if not radius > 4 * ds:
+                problems.append(("fiber.ds_over_h", f.ds_over_h, f"gives a walk step ds = {ds:.4g}, too long inside "
+                                 f"radius {radius:g}; allowed: below {radius / (4 * d.h):.3g} here (ds < radius/4)"))
+            r_h = _radius_over_h(d.kernel) * d.h
+            volume = 4.0 / 3.0 * math.pi * radius * radius * radius
+            fraction = math.pi * r_h * r_h * self.fiber_length() / volume if volume > 0 else math.inf
+            if f.length > 0 and not fraction < 1:
+                problems.append(("fiber.length", f.length, f"fills {fraction:.3g} times the volume of radius {radius:g} "
+                                 f"(cross-section π r_h², r_h = {r_h:.4g}); allowed: below "
+                                 f"{volume / (math.pi * r_h * r_h):.4g} (volume fraction < 1)"))
+        from ._resources import SHARE, available_memory
+
+        avail = available_memory()
+        if avail is None or not valid("tracers.count"):
+            return problems
+        # per grid cell: about 80 float64 fields (Q and its work arrays, u, forces, spectra); per
+        # fiber point: its coordinates, forces, spreading weights and the relaxation's lists
+        parts = {"domain.n": (d.n, 640.0 * float(d.n) ** 3),
+                 "tracers.count": (self.tracers.count, 400.0 * self.tracers.count)}
+        if fiber_ok:
+            key = "fiber.length" if f.length > 0 else "fiber.ds_over_h"
+            parts[key] = (getattr(f, key[6:]), 2000.0 * (self.fiber_length() / (f.ds_over_h * d.h) + 1))
+        total = sum(b for _, b in parts.values())
+        if total > SHARE * avail:
+            name, (value, _) = max(parts.items(), key=lambda kv: kv[1][1])
+            problems.append((name, value, f"the scene needs about {total / 1e9:.3g} GB, more than the "
+                             f"{SHARE * avail / 1e9:.3g} GB this machine has available"))
+        return problems
+
+
     def fiber_dt_limit(self) -> float:
         """Largest stable explicit fiber time step for this grid (inf without a fiber)."""
         if not self.fiber.enabled:
@@ -334,6 +405,7 @@ class Scene:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:
             problems.append(("fiber.phi", self.fiber.phi, "needed (> 0) when fiber.length = 0"))
+        problems += self._size_problems(valid)
         if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt"):
             return problems
         limit = self.fiber_dt_limit()

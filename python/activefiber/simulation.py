@@ -226,7 +226,7 @@ class Simulation:
         grid = PeriodicGrid(d.n, d.length)
         q0 = isotropic_q(d.n, s.suspension.perturbation, s.suspension.seed, grid) if s.suspension.enabled else None
         fiber = None
-        radius = d.radius if d.kind == "sphere" else 0.4 * d.length
+        radius = s.walk_radius()
         if s.fiber.enabled:
             from . import fiber as fib
             from .ib import hydrodynamic_radius

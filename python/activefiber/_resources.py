@@ -1,0 +1,40 @@
+"""Memory the machine can give, checked before a large allocation.
+
+Allocations the machine cannot hold abort the process (the Rust allocator does not return an
+error) or push it into swap for minutes; so requests whose size follows from user input (grid
+sides, point counts, a scene's fields) are compared with the memory available first and refused
+with a `MemoryError` that names the request. The sphere's boundary matrices have their own check
+in the engine (`activefiber_sphere::available_memory`).
+"""
+
+from __future__ import annotations
+
+import os
+
+#: Fraction of the available memory one request may take.
+SHARE = 0.9
+
+
+def available_memory() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes, or None where it is unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def require_memory(nbytes: float, what: str) -> None:
+    """Raise MemoryError if ``nbytes`` exceed :data:`SHARE` of the available memory."""
+    avail = available_memory()
+    if avail is None and hasattr(os, "sysconf"):
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError):
+            avail = None
+    if avail is not None and nbytes > SHARE * avail:
+        raise MemoryError(f"{what} needs {nbytes / 1e9:.3g} GB, more than the {SHARE * avail / 1e9:.3g} GB "
+                          "this machine has available")
