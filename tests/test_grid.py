@@ -107,8 +107,6 @@ def test_nodes_follow_documented_coordinates():
         (lambda: PeriodicGrid(16, -1.0), "length = -1"),
         (lambda: PeriodicGrid(16, 0.0), "length = 0"),
         (lambda: PeriodicGrid(8, 1.0).solve_stokes(np.zeros((3, 8, 8))), "f: shape"),
-        (lambda: PeriodicGrid(8, 1.0).solve_stokes(np.zeros((3, 8, 8, 8), dtype=np.float32)), "f: expected .*float64"),
-        (lambda: PeriodicGrid(8, 1.0).solve_stokes(np.zeros((3, 8, 8, 16))[..., ::2]), "f: .*C-contiguous"),
         (lambda: PeriodicGrid(8, 1.0).solve_helmholtz(np.zeros((8, 8, 9)), 0.1), "g: shape"),
         (lambda: PeriodicGrid(8, 1.0).solve_helmholtz(np.zeros((8, 8, 8)), -0.1), "kappa = -0.1"),
         (lambda: PeriodicGrid(8, 1.0).nodes("edge"), "kind = \"edge\""),
@@ -117,3 +115,31 @@ def test_nodes_follow_documented_coordinates():
 def test_bad_input_raises_value_error_naming_the_argument(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_non_finite_and_complex_inputs_are_refused_naming_the_argument_and_element():
+    from activefiber.ib import Spreader
+
+    grid = PeriodicGrid(16, 1.0)
+    f = np.zeros((3, 16, 16, 16))
+    f[1, 2, 3, 4] = np.nan
+    with pytest.raises(ValueError, match=r"f: element \(1, 2, 3, 4\) is nan; expected finite values"):
+        grid.solve_stokes(f)
+    u, _ = grid.solve_stokes(f, check_finite=False)  # the opt-out hands NaN to the solver, and back
+    assert np.isnan(u).any()
+    with pytest.raises(ValueError, match="g: complex values are not allowed"):
+        grid.solve_helmholtz(np.zeros((16, 16, 16)) + 1j, 0.1)
+    sp = Spreader(grid, "faces", "bkp6", np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"values: element \(0, 2\) is inf"):
+        sp.spread(np.array([[1.0, 2.0, np.inf], [0.0, 0.0, 0.0]]))
+    with pytest.raises(ValueError, match=r"field: element \(0, 0, 0, 0\) is inf"):
+        sp.interpolate(np.full((3, 16, 16, 16), np.inf))
+
+
+def test_float32_and_strided_inputs_are_read_as_users_hold_them():
+    grid = PeriodicGrid(8, 1.0)
+    f = np.random.default_rng(3).standard_normal((3, 8, 8, 16))
+    u, _ = grid.solve_stokes(np.ascontiguousarray(f[..., ::2]))
+    np.testing.assert_array_equal(grid.solve_stokes(f[..., ::2])[0], u)
+    u32, _ = grid.solve_stokes(np.ascontiguousarray(f[..., ::2]).astype(np.float32))
+    assert np.abs(u32 - u).max() < 1e-6 * np.abs(u).max()

@@ -169,8 +169,8 @@ def test_bad_scenes_and_arguments_raise_value_error_before_formation():
     nb = len(dom.markers)
     with pytest.raises(ValueError, match="f: shape"):
         dom.solve_stokes(np.zeros((3, 16, 16)))
-    with pytest.raises(ValueError, match="float64"):
-        dom.solve_stokes(np.zeros((3, 16, 16, 16), dtype=np.float32))
+    with pytest.raises(ValueError, match="f: complex values are not allowed"):
+        dom.solve_stokes(np.zeros((3, 16, 16, 16), dtype=complex))
     g = np.zeros((2, 16, 16, 16))
     with pytest.raises(ValueError, match="boundary_values"):
         dom.solve_helmholtz(g, KAPPA, np.zeros((nb, 3)))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _engine
+from ._arrays import real_input
 
 NODE_KINDS = ("center", "face_x", "face_y", "face_z")
 
@@ -51,7 +52,7 @@ class PeriodicGrid:
         require_memory(24.0 * float(self.n) ** 3, f"nodes of a {self.n}³ grid")
         return self._core.nodes(kind)
 
-    def solve_stokes(self, f: np.ndarray):
+    def solve_stokes(self, f: np.ndarray, check_finite: bool = True):
         """Solve ``-Δu + ∇q = f``, ``∇·u = 0`` (discrete, periodic).
 
         Parameters
@@ -66,9 +67,9 @@ class PeriodicGrid:
         q : ndarray, shape (n, n, n)
             Centre pressure with zero mean.
         """
-        return self._core.solve_stokes(f)
+        return self._core.solve_stokes(real_input("f", f, check_finite))
 
-    def solve_helmholtz(self, g: np.ndarray, kappa: float) -> np.ndarray:
+    def solve_helmholtz(self, g: np.ndarray, kappa: float, check_finite: bool = True) -> np.ndarray:
         """Solve ``(I - κΔ) φ = g`` with the 7-point Laplacian.
 
         Parameters
@@ -78,7 +79,7 @@ class PeriodicGrid:
         kappa : float
             Screening coefficient, ``>= 0`` (``D_T Δt`` in the Q step).
         """
-        return self._core.solve_helmholtz(g, float(kappa))
+        return self._core.solve_helmholtz(real_input("g", g, check_finite), float(kappa))
 
     def spread(self, points, values, kind: str = "center", kernel: str = "bkp6", weights=None) -> np.ndarray:
         """Spread point values onto the grid: ``S[w Φ](x) = Σ_m w_m Φ_m δ_h(x - X_m)``.
@@ -204,7 +205,7 @@ class SphereDomain:
         for kappa in kappas:
             self._core.prepare_helmholtz(float(kappa))
 
-    def solve_stokes(self, f: np.ndarray):
+    def solve_stokes(self, f: np.ndarray, check_finite: bool = True):
         """Solve ``-Δu + ∇q + BΛ = f``, ``∇·u = 0``, ``B*u = 0`` (no slip at the markers).
 
         Parameters
@@ -219,9 +220,9 @@ class SphereDomain:
         q : ndarray, shape (n, n, n)
             Centre pressure of the final periodic solve (zero mean over the box).
         """
-        return self._core.solve_stokes(f)
+        return self._core.solve_stokes(real_input("f", f, check_finite))
 
-    def solve_helmholtz(self, g: np.ndarray, kappa: float, boundary_values: np.ndarray) -> np.ndarray:
+    def solve_helmholtz(self, g: np.ndarray, kappa: float, boundary_values: np.ndarray, check_finite: bool = True) -> np.ndarray:
         """Solve ``(I - κΔ)φ + BΛ = g`` with ``B*φ = boundary_values`` at the markers.
 
         Parameters
@@ -238,7 +239,8 @@ class SphereDomain:
         -------
         ndarray, the shape of ``g``
         """
-        return self._core.solve_helmholtz(g, float(kappa), boundary_values)
+        return self._core.solve_helmholtz(real_input("g", g, check_finite), float(kappa),
+                                          real_input("boundary_values", boundary_values, check_finite))
 
     def __repr__(self) -> str:
         return f"SphereDomain(n={self.grid.n}, nb={len(self.markers)})"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _engine
+from ._arrays import real_input
 
 DEFAULT_KERNEL = "bkp6"
 KINDS = ("center", "face_x", "face_y", "face_z", "faces")
@@ -106,22 +107,22 @@ class Spreader:
 
         Raises ``ValueError`` naming the first point with a NaN or infinite coordinate.
         """
-        self._core.set_points(np.ascontiguousarray(points, dtype=np.float64))
+        self._core.set_points(real_input("points", points, check_finite=False))  # the engine names a bad point
 
-    def spread(self, values, weights=None) -> np.ndarray:
+    def spread(self, values, weights=None, check_finite: bool = True) -> np.ndarray:
         """``S[w Φ]``: values of shape ``(M,)`` give ``(n, n, n)``; ``(M, c)`` give ``(c, n, n, n)``.
 
         ``weights`` (shape ``(M,)``, optional) multiply the values point by point (quadrature
         weights). The field is a density: its sum times ``h³`` is ``Σ_m w_m Φ_m``.
         """
-        values = np.ascontiguousarray(values, dtype=np.float64)
+        values = real_input("values", values, check_finite)
         if weights is not None:
-            weights = np.ascontiguousarray(weights, dtype=np.float64)
+            weights = real_input("weights", weights, check_finite)
         return self._core.spread(values, weights)
 
-    def interpolate(self, field) -> np.ndarray:
+    def interpolate(self, field, check_finite: bool = True) -> np.ndarray:
         """``S*[u]``: a field ``(n, n, n)`` gives ``(M,)``; ``(c, n, n, n)`` gives ``(M, c)``."""
-        return self._core.interpolate(np.ascontiguousarray(field, dtype=np.float64))
+        return self._core.interpolate(real_input("field", field, check_finite))
 
     def __repr__(self) -> str:
         return repr(self._core)
