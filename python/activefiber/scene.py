@@ -314,7 +314,8 @@ class Scene:
             return f.length
         r_h = _radius_over_h(self.domain.kernel) * self.domain.h
         radius = self.walk_radius()
-        return f.phi * (4.0 / 3.0) * radius * radius * radius / (r_h * r_h)  # products: inf, not OverflowError
+        area = r_h * r_h  # products: inf or 0, not OverflowError, for absurd grids
+        return f.phi * (4.0 / 3.0) * radius * radius * radius / area if area > 0 else math.inf
 
     def _size_problems(self, valid) -> list:
         """A fiber that cannot fit, a walk step too long for its ball, and a scene larger than
@@ -346,7 +347,8 @@ class Scene:
                  "tracers.count": (self.tracers.count, 400.0 * self.tracers.count)}
         if fiber_ok:
             key = "fiber.length" if f.length > 0 else "fiber.ds_over_h"
-            parts[key] = (getattr(f, key[6:]), 2000.0 * (self.fiber_length() / (f.ds_over_h * d.h) + 1))
+            ds = f.ds_over_h * d.h
+            parts[key] = (getattr(f, key[6:]), 2000.0 * (self.fiber_length() / ds + 1) if ds > 0 else math.inf)
         total = sum(b for _, b in parts.values())
         if total > SHARE * avail:
             name, (value, _) = max(parts.items(), key=lambda kv: kv[1][1])
@@ -385,9 +387,12 @@ class Scene:
         d = self.domain
         if not valid("domain.n", "domain.length"):
             return problems  # every check below needs h
-        out = Path(self.output.path)
-        if valid("output.path") and out.is_dir():
-            problems.append(("output.path", self.output.path, "is a directory; allowed: a file path"))
+        if valid("output.path"):
+            try:
+                if Path(self.output.path).is_dir():
+                    problems.append(("output.path", self.output.path, "is a directory; allowed: a file path"))
+            except (OSError, ValueError) as e:  # a name too long for the file system, a NUL byte
+                problems.append(("output.path", self.output.path[:80], f"cannot be a file path ({e}); allowed: a file path"))
         t = self.time
         steps = t.t_end / t.dt if t.t_end > 0 else t.steps
         if valid("time.dt", "time.t_end", "time.steps") and not steps <= MAX_STEPS:

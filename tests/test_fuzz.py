@@ -1,0 +1,137 @@
+"""Hostile input: hundreds of malformed scenes and API calls, each answered by a clear error.
+
+Each batch runs in a subprocess, so an abort (a Rust allocation failure, a panic that escapes,
+a segfault) fails the test with the process's exit code instead of killing pytest; a hang fails
+it by the timeout. Inside, every case must either succeed or raise one of the documented
+exceptions (`SceneError`/`ValueError` for bad input, `MemoryError` for requests the machine cannot
+hold, `TypeError` for arguments of the wrong kind, `NumericalError` for coincident fiber points),
+with a message.
+The cases are drawn from a fixed seed: the same cases on every run.
+"""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+SCENES = textwrap.dedent(r'''
+    import json, math, random, sys
+    from activefiber import Scene
+    from activefiber.errors import SceneError
+    from activefiber.scene import SECTIONS
+    import dataclasses
+
+    rng = random.Random(2026)
+    HOSTILE = [0, -1, 1e-300, 1e308, -1e308, float("nan"), float("inf"), 10**30, "", "x" * 10000,
+               [], {}, [1, 2], True, None, 3.5, 2**63, -2**63, 1e-6, 1e6]
+    fields = [(s, f.name) for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+    out = {"cases": 0, "refused": 0, "valid": 0, "bad": []}
+    for case in range(300):
+        data = {}
+        for _ in range(rng.randint(1, 4)):
+            s, name = rng.choice(fields)
+            value = rng.choice(HOSTILE)
+            data.setdefault(s, {})[name] = value
+        if rng.random() < 0.1:
+            data[rng.choice(["nope", "domain"])] = rng.choice(HOSTILE)
+        out["cases"] += 1
+        try:
+            Scene.from_dict(json.loads(json.dumps(data, default=str)) if rng.random() < 0.5 else data)
+            out["valid"] += 1
+        except SceneError as e:
+            # every problem names a field (or is the scene-wide "nothing to simulate")
+            msg = str(e)
+            if "problem(s) in the scene" not in msg:
+                out["bad"].append((repr(data)[:200], msg[:200]))
+            out["refused"] += 1
+        except Exception as e:
+            out["bad"].append((repr(data)[:200], f"{type(e).__name__}: {str(e)[:200]}"))
+    print(json.dumps(out))
+''')
+
+API = textwrap.dedent(r'''
+    import json, random, sys
+    import numpy as np
+    import activefiber
+    from activefiber import closure, fiber
+    from activefiber.grid import PeriodicGrid
+    from activefiber.ib import Spreader
+
+    rng = random.Random(7)
+    grid = PeriodicGrid(16, 1.0)
+
+    def arrays():
+        shapes = [(), (0,), (3,), (3, 16, 16), (3, 16, 16, 16), (16, 16, 16), (5, 3), (5, 3, 3),
+                  (2, 16, 16, 16), (1, 3), (10**6, 3), (4, 4)]
+        shape = rng.choice(shapes)
+        kind = rng.choice(["zeros", "nan", "inf", "complex", "int", "object", "f32", "strided", "huge"])
+        a = np.zeros(shape)
+        if kind == "nan" and a.size:
+            a.flat[rng.randrange(a.size)] = np.nan
+        elif kind == "inf" and a.size:
+            a.flat[rng.randrange(a.size)] = -np.inf
+        elif kind == "complex":
+            a = a + 1j
+        elif kind == "int":
+            a = a.astype(np.int64)
+        elif kind == "object":
+            a = np.array([None] * max(1, a.size), dtype=object)
+        elif kind == "f32":
+            a = a.astype(np.float32)
+        elif kind == "strided" and a.ndim:
+            a = np.repeat(a, 2, axis=-1)[..., ::2]
+        elif kind == "huge":
+            a = a + 1e300
+        return a
+
+    calls = [
+        lambda: grid.solve_stokes(arrays()),
+        lambda: grid.solve_helmholtz(arrays(), rng.choice([0.1, -1.0, float("nan"), 1e308])),
+        lambda: Spreader(grid, rng.choice(["center", "faces", "face_x", "edge"]), "bkp6", arrays()),
+        lambda: Spreader(grid, "faces", "bkp6", np.zeros((5, 3))).spread(arrays()),
+        lambda: Spreader(grid, "center", "bkp6", np.zeros((5, 3))).interpolate(arrays()),
+        lambda: closure.contract(arrays(), arrays()),
+        lambda: closure.fourth_moment(arrays()),
+        lambda: fiber.energy(arrays(), {"E": 1e-4, "K": 10.0, "beta": 0.0, "ds": 0.1}),
+        lambda: fiber.forces(arrays(), {"E": rng.choice([1e-4, -1.0, float("nan")]), "K": 1.0, "beta": 0.0, "ds": 0.1}),
+        lambda: fiber.random_conformation(rng.choice([0, 1, 2, 10**12, -5, 2.5]), rng.choice([0.05, 0.0, -1.0, float("nan")])),
+        lambda: fiber.tangents(arrays()),
+        lambda: fiber.stretch(arrays(), rng.choice([0.1, 0.0, float("inf")])),
+        lambda: PeriodicGrid(rng.choice([0, 7, 16, 10**6, -16]), rng.choice([1.0, 0.0, float("nan"), -1.0])).nodes("center"),
+        lambda: activefiber.set_num_threads(rng.choice([0, -1, 10**6, 2.5, "2", 1])),
+    ]
+    out = {"cases": 0, "refused": 0, "ok": 0, "bad": []}
+    for case in range(240):
+        i = rng.randrange(len(calls))
+        out["cases"] += 1
+        try:
+            calls[i]()
+            out["ok"] += 1
+        except (ValueError, TypeError, MemoryError, activefiber.NumericalError) as e:
+            # NumericalError: the documented answer to coincident fiber points
+            if not str(e).strip():
+                out["bad"].append((i, f"{type(e).__name__} without a message"))
+            out["refused"] += 1
+        except Exception as e:
+            out["bad"].append((i, f"{type(e).__name__}: {str(e)[:200]}"))
+    activefiber.set_num_threads(2)
+    print(json.dumps(out))
+''')
+
+
+def run_batch(code):
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"the batch process died (exit {p.returncode}): {p.stderr[-2000:]}"
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_300_malformed_scenes_are_each_refused_with_a_scene_error_or_accepted():
+    out = run_batch(SCENES)
+    assert out["cases"] == 300 and out["bad"] == [], out["bad"][:5]
+    assert out["refused"] > 200  # the draw is hostile: nearly every case has a bad field
+
+
+def test_240_malformed_api_calls_each_raise_a_documented_error_or_succeed():
+    out = run_batch(API)
+    assert out["cases"] == 240 and out["bad"] == [], out["bad"][:5]
+    assert out["refused"] > 120
