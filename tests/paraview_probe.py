@@ -48,7 +48,12 @@ def main(path, reader, targets):
             info["values"] = {a: [float(vtk_to_numpy(cells.GetArray(a))[p]) for p in picks] for a in info["arrays"]}
         else:
             info["xyz"] = vtk_to_numpy(data.GetPoints().GetData()).tolist()
-        out["blocks"][name.split("[")[0]] = info
+        # the XDMF3 reader numbers its blocks instead of naming them: name them by what they are
+        kind = {"vtkStructuredGrid": "fields"}.get(info["type"])
+        if kind is None and data.GetNumberOfCells():
+            # VTK_POLY_LINE; VTK_VERTEX or VTK_POLY_VERTEX
+            kind = {4: "fiber", 1: "tracers", 2: "tracers"}.get(data.GetCellType(0))
+        out["blocks"][kind or name.split("[")[0]] = info
     print("PROBE " + json.dumps(out))
 
 

@@ -20,7 +20,7 @@ PVPYTHON = shutil.which("pvpython")
 if PVPYTHON is None and not os.environ.get("CI"):
     pytest.skip("ParaView is not installed: apt-get install python3-paraview", allow_module_level=True)
 
-SYM = ("xx", "xy", "xz", "yy", "yz", "zz")
+from activefiber.tensors import SYM_NAMES as SYM
 
 
 def tiny_run(tmp_path, fields):
@@ -43,8 +43,9 @@ def probe(path, reader, cells):
     return json.loads(line[len("PROBE "):])
 
 
+@pytest.mark.parametrize("reader", ["legacy", "xdmf3"])
 @pytest.mark.parametrize("fields", ["full", "midplane"])
-def test_legacy_reader_shows_every_array_in_place_with_times_fiber_and_tracers(tmp_path, fields):
+def test_both_readers_show_every_array_in_place_with_times_fiber_and_tracers(tmp_path, fields, reader):
     path = tiny_run(tmp_path, fields)
     with open_run(path) as run:
         d = run.scene.domain
@@ -53,7 +54,7 @@ def test_legacy_reader_shows_every_array_in_place_with_times_fiber_and_tracers(t
         index = [(10, 7, 13), (2, 11, 5)]
         cells = [[lo + (i + 0.5) * h, lo + (j + 0.5) * h, (lo + (k + 0.5) * h) if fields == "full" else 0.0]
                  for i, j, k in index]
-        seen = probe(path, "legacy", cells)
+        seen = probe(path, reader, cells)
         np.testing.assert_allclose(seen["times"], run.times, rtol=0, atol=1e-12)
         grid = seen["blocks"]["fields"]
         expected_bounds = [lo, -lo, lo, -lo] + ([lo, -lo] if fields == "full" else [0.0, 0.0])
@@ -70,14 +71,3 @@ def test_legacy_reader_shows_every_array_in_place_with_times_fiber_and_tracers(t
             np.testing.assert_allclose(grid["values"][f"u_{name}"], want, rtol=0, atol=1e-15)
         np.testing.assert_allclose(seen["blocks"]["fiber"]["xyz"], run.fiber[-1], atol=1e-12)
         np.testing.assert_allclose(seen["blocks"]["tracers"]["xyz"], run.tracers[-1], atol=1e-12)
-
-
-def test_xdmf3_reader_opens_the_sidecar_with_its_times_and_mesh(tmp_path):
-    path = tiny_run(tmp_path, "full")
-    with open_run(path) as run:
-        seen = probe(path, "xdmf3", [[0.0, 0.0, 0.0]])
-        np.testing.assert_allclose(seen["times"], run.times, rtol=0, atol=1e-12)
-        lo = -run.scene.domain.length / 2
-        meshes = [b for b in seen["blocks"].values() if b["type"] == "vtkStructuredGrid"]
-        assert meshes and meshes[0]["cells"] == 16**3
-        np.testing.assert_allclose(meshes[0]["bounds"], [lo, -lo] * 3, atol=1e-12)

@@ -468,6 +468,6 @@ def prepare_path(path, resume: bool, overwrite: bool) -> None:
         stale.unlink()
     if overwrite and path.exists():
         path.unlink()
-        for side in (path.with_suffix(".xdmf"), path.with_name(path.name + ".recovering")):
+        for side in (path.with_suffix(".xdmf"), path.with_suffix(".view.h5"), path.with_name(path.name + ".recovering")):
             if side.exists():
                 side.unlink()

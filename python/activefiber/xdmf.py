@@ -15,6 +15,15 @@ With node coordinates the cell ``[i][j][k]`` sits where it belongs whatever a re
 axes. ``u_d`` is the velocity on the cell's lower face normal to d (the MAC grid's unknown),
 shown on that cell.
 
+Why a second small file, ``<run>.view.h5``: ParaView's XDMF3 reader does not read hyperslabs of
+a dataset, and the run file stores each series as one dataset over frames. The view file holds,
+per frame, one HDF5 virtual dataset per array (``/frame<f>/Q_xx`` …) that maps onto that frame's
+slice of the run file without copying it (a few kB per frame); the XDMF refers to those, which
+both ParaView readers read. The view is written in the HDF5 1.10 format, the oldest that has
+virtual datasets, which ParaView 5.11's HDF5 reads. While a run is being written, HDF5's file
+locking keeps other programs from opening the run file (set ``HDF5_USE_FILE_LOCKING=FALSE`` to
+look at a run in progress).
+
 Run files written before node coordinates were stored get the lattice description (with the
 transposition above) so they still open.
 """
@@ -23,6 +32,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from .tensors import SYM_NAMES
@@ -52,22 +62,6 @@ def _hdf(h5name, path, dims):
             f'Format="HDF">{h5name}:{path}</DataItem>')
 
 
-def _slab(h5name, path, frame, frames_shape, comp=None):
-    """A hyperslab DataItem selecting one frame (and one component) of a dataset."""
-    dims = list(frames_shape)
-    start = [frame] + [0] * (len(dims) - 1)
-    count = [1] + dims[1:]
-    if comp is not None:
-        start[1], count[1] = comp, 1
-    out_dims = [d for d in count[1:] if d != 1] if comp is not None else count[1:]
-    nd = len(dims)
-    # the XDMF3 reader needs the number type on the hyperslab itself, not only on its source
-    return (f'<DataItem ItemType="HyperSlab" Dimensions="{" ".join(map(str, out_dims))}" NumberType="Float" '
-            f'Precision="8"><DataItem Dimensions="3 {nd}" NumberType="Int" Format="XML">{" ".join(map(str, start))} '
-            f'{" ".join(["1"] * nd)} {" ".join(map(str, count))}</DataItem>'
-            f'{_hdf(h5name, path, dims)}</DataItem>')
-
-
 def _mesh(h5name, dim, n, nodes_path, lo, h):
     """Topology and geometry of the fields' cells."""
     dims = [n + 1] * dim
@@ -84,37 +78,76 @@ def _attribute(name, slab):
     return f'<Attribute Name="{name}" AttributeType="Scalar" Center="Cell">{slab}</Attribute>'
 
 
+def _series(scene, frames: int, fiber_points: int, tracer_points: int) -> dict:
+    """Per-frame arrays the sidecar shows: ``{view name: (run dataset, its shape, component)}``."""
+    d = scene.domain
+    out = {}
+    kind = scene.output.fields
+    if kind in FIELD_SETS:
+        dim, qpath, upath, _ = FIELD_SETS[kind]
+        space = (d.n,) * dim
+        if scene.suspension.enabled:
+            out |= {f"Q_{c}": (qpath, (frames, 6) + space, i) for i, c in enumerate(SYM_NAMES)}
+        out |= {f"u_{c}": (upath, (frames, 3) + space, i) for i, c in enumerate("xyz")}
+    for key, m in (("fiber", fiber_points), ("tracers", tracer_points)):
+        if m:
+            out[key] = (f"/{key}/X", (frames, m, 3), None)
+    return out
+
+
+def write_view(h5_path, series: dict, frames: int) -> Path:
+    """Write ``<run>.view.h5``: ``/frame<f>/<name>``, a virtual dataset on frame ``f`` (and one
+    component) of each run-file series of ``series`` (see :func:`_series`)."""
+    h5_path = Path(h5_path)
+    out = h5_path.with_suffix(".view.h5")
+    tmp = out.with_name(out.name + ".tmp")
+    with h5py.File(tmp, "w", libver=("earliest", "v110")) as v:
+        for name, (path, shape, comp) in series.items():
+            # the source by its name alone: HDF5 looks for it beside the view file
+            source = h5py.VirtualSource(h5_path.name, path, shape=shape, dtype="f8")
+            item = shape[2:] if comp is not None else shape[1:]
+            for f in range(frames):
+                layout = h5py.VirtualLayout(shape=item, dtype="f8")
+                layout[...] = source[f, comp] if comp is not None else source[f]
+                v.create_virtual_dataset(f"frame{f}/{name}", layout, fillvalue=np.nan)
+            if comp is None:  # a point set: its one cell's point indices (the XDMF3 reader needs them)
+                v.create_dataset(f"{name}_connectivity", data=np.arange(shape[1], dtype=np.int64)[None, :])
+    tmp.replace(out)
+    return out
+
+
 def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int = 0, nodes: bool = True) -> Path:
-    """Write ``<run>.xdmf`` describing the frames at ``times`` of the run file.
+    """Write ``<run>.xdmf`` (and its ``<run>.view.h5``) describing the frames at ``times``.
 
     ``nodes``: the run file holds the node coordinates of :func:`node_coordinates` (false only
     for files written before they were stored).
     """
     h5_path = Path(h5_path)
     name = h5_path.name
+    view = h5_path.with_suffix(".view.h5").name
     d = scene.domain
     n, h, lo = d.n, d.h, -d.length / 2
     frames = len(times)
+    series = _series(scene, frames, fiber_points, tracer_points)
+    write_view(h5_path, series, frames)
     kind = scene.output.fields
     body = []
     for f, t in enumerate(times):
         parts = []
         if kind in FIELD_SETS:
-            dim, qpath, upath, nodes_path = FIELD_SETS[kind]
-            shape = (frames,) + (n,) * dim
-            attrs = []
-            if scene.suspension.enabled:
-                attrs += [_attribute(f"Q_{c}", _slab(name, qpath, f, shape[:1] + (6,) + shape[1:], i))
-                          for i, c in enumerate(SYM_NAMES)]
-            attrs += [_attribute(f"u_{c}", _slab(name, upath, f, shape[:1] + (3,) + shape[1:], i))
-                      for i, c in enumerate("xyz")]
+            dim, _, _, nodes_path = FIELD_SETS[kind]
+            attrs = [_attribute(key, _hdf(view, f"/frame{f}/{key}", shape[2:]))
+                     for key, (_, shape, comp) in series.items() if comp is not None]
             parts.append(f'<Grid Name="fields" GridType="Uniform">{_mesh(name, dim, n, nodes_path if nodes else None, lo, h)}'
                          f'{"".join(attrs)}</Grid>')
-        for key, m, topo in (("fiber", fiber_points, "Polyline"), ("tracers", tracer_points, "Polyvertex")):
-            if m:
+        for key, topo in (("fiber", "Polyline"), ("tracers", "Polyvertex")):
+            if key in series:
+                m = series[key][1][1]
+                cells = (f'<DataItem Dimensions="1 {m}" NumberType="Int" Precision="8" Format="HDF">'
+                         f'{view}:/{key}_connectivity</DataItem>')
                 parts.append(f'<Grid Name="{key}" GridType="Uniform"><Topology TopologyType="{topo}" '
-                             f'NumberOfElements="1" NodesPerElement="{m}"/><Geometry GeometryType="XYZ">'
-                             f'{_slab(name, f"/{key}/X", f, (frames, m, 3))}</Geometry></Grid>')
+                             f'NumberOfElements="1" NodesPerElement="{m}">{cells}</Topology><Geometry GeometryType="XYZ">'
+                             f'{_hdf(view, f"/frame{f}/{key}", (m, 3))}</Geometry></Grid>')
         body.append(f'<Grid Name="frame{f}" GridType="Collection" CollectionType="Spatial">'
                     f'<Time Value="{float(t)!r}"/>{"".join(parts)}</Grid>')
     xml = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain><Grid Name="run" GridType="Collection" '
