@@ -13,7 +13,11 @@ where
     F: FnOnce() -> Result<T, E> + Send,
 {
     let pool = crate::threads::pool();
-    let out = py.detach(move || catch_unwind(AssertUnwindSafe(|| pool.install(f))));
+    finish(py.detach(move || catch_unwind(AssertUnwindSafe(|| pool.install(f)))))
+}
+
+/// The Python result of a long call: its value, its error, or the panic it caught.
+fn finish<T, E: ToPyErr>(out: std::thread::Result<Result<T, E>>) -> PyResult<T> {
     match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_pyerr(e)),
@@ -51,12 +55,8 @@ where
         })
     });
     interrupt::clear();
-    if let Some(e) = signal {
-        return Err(e);
-    }
-    match out {
-        Ok(Ok(v)) => Ok(v),
-        Ok(Err(e)) => Err(to_pyerr(e)),
-        Err(payload) => Err(panic_error(payload)),
+    match signal {
+        Some(e) => Err(e),
+        None => finish(out),
     }
 }
