@@ -244,7 +244,7 @@ def test_a_cut_run_file_is_refused_at_once_by_reader_resume_and_command_line(tmp
         open_run(cut)
     with pytest.raises(DamagedRunError):
         RunWriter(cut, LAYOUT, "name = 'x'\n", "0.1.0", resume=True)
-    assert time.monotonic() - t0 < 5.0  # the 5 re-checks take 1.6 s; no search through the file
+    assert time.monotonic() - t0 < 5.0  # no search through the file
     assert cut.stat().st_size == max(64, int(fraction * size))  # left untouched
     with open_run(path) as run:  # the intact original still reads
         assert run.frames == 40

@@ -118,7 +118,9 @@ def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
 
 
 INTERRUPTED_FORMATION = """
-import sys
+import signal, sys
+# a shell's background job starts with SIGINT ignored, and Python then keeps it ignored
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from activefiber.grid import PeriodicGrid, SphereDomain
 dom = SphereDomain(PeriodicGrid(64, 2.4), cache_dir=sys.argv[1])
 print("forming", flush=True)

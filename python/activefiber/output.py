@@ -25,7 +25,6 @@ to the last complete frame, and whose newest valid checkpoint a resumed run rest
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import h5py
@@ -88,8 +87,9 @@ class DamagedRunError(ValueError):
 _SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
-def _end_of_file_address(path: Path) -> tuple[int, int] | None:
-    """(superblock offset, end-of-file address) from the HDF5 superblock, or None if unknown."""
+def _end_of_file_address(path: Path) -> tuple[int, int, bool] | None:
+    """(superblock offset, end-of-file address, a writer holds the file) from the HDF5
+    superblock, or None if unknown."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         base = 0
@@ -101,38 +101,37 @@ def _end_of_file_address(path: Path) -> tuple[int, int] | None:
             base = 512 if base == 0 else 2 * base
         else:
             return None
-    version, offsets = head[8], head[13] if head[8] < 2 else head[9]
+    version = head[8]
+    offsets = head[13] if version < 2 else head[9]
     if offsets not in (4, 8):
         return None
-    # the end-of-file address is the third address of version 2/3 superblocks (after the base
-    # and extension addresses), the third of version 0/1 too, after their fixed fields
+    # the end-of-file address is the third address of the superblock (after the base and the
+    # extension or free-space address), whose fixed fields are longer in versions 0 and 1
     start = {0: 24, 1: 28, 2: 12, 3: 12}.get(version)
     if start is None:
         return None
     at = start + 2 * offsets
-    return base, int.from_bytes(head[at:at + offsets], "little")
+    # version 3 records an open writer in its consistency flags (write access, SWMR write)
+    writing = version >= 3 and bool(head[11] & 0b101)
+    return base, int.from_bytes(head[at:at + offsets], "little"), writing
 
 
-def check_intact(path, retries: int = 5, wait: float = 0.2) -> None:
-    """Raise :class:`DamagedRunError` if the file is shorter than the end HDF5 recorded for it.
+def check_intact(path) -> None:
+    """Raise :class:`DamagedRunError` if a closed file is shorter than the end HDF5 recorded.
 
     HDF5 checks this itself, except when a file is opened for SWMR reading (as run files are, so
-    that they can be read while written): a cut file then reads missing rows as zeros or makes
-    the library search for minutes. A live writer keeps the recorded end and the size equal at
-    every flush; the check is repeated a few times ``wait`` apart so a flush in progress is not
-    mistaken for damage.
+    that they can be read while written): a cut file then read missing rows as zeros or made the
+    library search for minutes. A file a writer holds (or held when it was killed) is not
+    checked: its recorded end runs ahead of the bytes on disk between flushes.
     """
     path = Path(path)
-    for attempt in range(retries):
-        found = _end_of_file_address(path)
-        if found is None:
-            return
-        base, end = found
-        size = path.stat().st_size
-        if size >= base + end:
-            return
-        if attempt < retries - 1:
-            time.sleep(wait)
+    found = _end_of_file_address(path)
+    if found is None:
+        return
+    base, end, writing = found
+    size = path.stat().st_size
+    if writing or size >= base + end:
+        return
     raise DamagedRunError(f"{path}: damaged: {size} bytes on disk of the {base + end} HDF5 recorded "
                           "(the file was cut, e.g. by an interrupted copy or a full disk); it is not read. "
                           "Use a complete copy, or --overwrite to start the run again")
@@ -468,6 +467,6 @@ def prepare_path(path, resume: bool, overwrite: bool) -> None:
         stale.unlink()
     if overwrite and path.exists():
         path.unlink()
-        for side in (path.with_suffix(".xdmf"), path.with_suffix(".view.h5"), path.with_name(path.name + ".recovering")):
+        for side in (path.with_suffix(".xdmf"), path.with_suffix(".view"), path.with_name(path.name + ".recovering")):
             if side.exists():
                 side.unlink()

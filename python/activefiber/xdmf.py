@@ -15,7 +15,7 @@ With node coordinates the cell ``[i][j][k]`` sits where it belongs whatever a re
 axes. ``u_d`` is the velocity on the cell's lower face normal to d (the MAC grid's unknown),
 shown on that cell.
 
-Why a second small file, ``<run>.view.h5``: ParaView's XDMF3 reader does not read hyperslabs of
+Why a second small file, ``<run>.view``: ParaView's XDMF3 reader does not read hyperslabs of
 a dataset, and the run file stores each series as one dataset over frames. The view file holds,
 per frame, one HDF5 virtual dataset per array (``/frame<f>/Q_xx`` …) that maps onto that frame's
 slice of the run file without copying it (a few kB per frame); the XDMF refers to those, which
@@ -96,10 +96,10 @@ def _series(scene, frames: int, fiber_points: int, tracer_points: int) -> dict:
 
 
 def write_view(h5_path, series: dict, frames: int) -> Path:
-    """Write ``<run>.view.h5``: ``/frame<f>/<name>``, a virtual dataset on frame ``f`` (and one
+    """Write ``<run>.view``: ``/frame<f>/<name>``, a virtual dataset on frame ``f`` (and one
     component) of each run-file series of ``series`` (see :func:`_series`)."""
     h5_path = Path(h5_path)
-    out = h5_path.with_suffix(".view.h5")
+    out = h5_path.with_suffix(".view")
     tmp = out.with_name(out.name + ".tmp")
     with h5py.File(tmp, "w", libver=("earliest", "v110")) as v:
         for name, (path, shape, comp) in series.items():
@@ -117,14 +117,14 @@ def write_view(h5_path, series: dict, frames: int) -> Path:
 
 
 def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int = 0, nodes: bool = True) -> Path:
-    """Write ``<run>.xdmf`` (and its ``<run>.view.h5``) describing the frames at ``times``.
+    """Write ``<run>.xdmf`` (and its ``<run>.view``) describing the frames at ``times``.
 
     ``nodes``: the run file holds the node coordinates of :func:`node_coordinates` (false only
     for files written before they were stored).
     """
     h5_path = Path(h5_path)
     name = h5_path.name
-    view = h5_path.with_suffix(".view.h5").name
+    view = h5_path.with_suffix(".view").name
     d = scene.domain
     n, h, lo = d.n, d.h, -d.length / 2
     frames = len(times)
