@@ -39,7 +39,7 @@ def scene_for(kind: str, n: int, tmp: Path):
         h = d["domain"]["length"] / n
         from activefiber import _engine
 
-        d["time"]["dt"] = 0.9 * _engine.FIBER_STRETCH_LIMIT * h**2 / 10.0
+        d["time"]["dt"] = 0.9 * _engine.FIBER_DT_CONSTANTS["explicit"][0] * h**2 / 10.0
         d["fiber"]["relax_steps"] = 200
     d["time"].update(steps=10**6, t_end=0.0)
     d["output"].update(path=str(tmp / f"{kind}{n}.h5"), every=10**6, checkpoint_every=10**6, fields="none")

@@ -64,6 +64,19 @@ def test_dt_beyond_the_fiber_limit_is_refused_with_the_limit():
     assert Scene.from_dict({"fiber": {"enabled": False}, "time": {"dt": 1.0}}).fiber_dt_limit() == math.inf
 
 
+def test_dt_limit_follows_the_fiber_scheme():
+    h = 2.4 / 64
+    explicit, implicit = 50 * h**2 / 10, 400 * h**2 / 10  # docs/fiber.md, "Time schemes" (K = 10)
+    with pytest.raises(SceneError, match=f'explicit fiber stability limit {explicit:.4g}.*time.fiber_scheme = "implicit"'):
+        Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 2 * explicit}})
+    ok = Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 2 * explicit, "fiber_scheme": "implicit"}})
+    assert ok.fiber_dt_limit() == pytest.approx(implicit)
+    with pytest.raises(SceneError, match=f"implicit fiber stability limit {implicit:.4g}"):
+        Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * implicit, "fiber_scheme": "implicit"}})
+    with pytest.raises(SceneError, match="time.fiber_scheme = 'crank'.*explicit, implicit"):
+        Scene.from_dict({"time": {"fiber_scheme": "crank"}})
+
+
 def test_wrong_types_are_named():
     with pytest.raises(SceneError, match="domain.n = 32.5: must be an integer"):
         Scene.from_dict({"domain": {"n": 32.5}})

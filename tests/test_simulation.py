@@ -134,8 +134,8 @@ PERIODIC_FIBER = {"fiber": {"enabled": True, "length": 3.0, "relax_steps": 0},
                   "suspension": {"beta": 0.2}, "time": {"dt": 0.002}}
 
 
-@pytest.mark.parametrize("name, sections", [("quickstart", {}), ("periodic-suspension", {}),
-                                            ("periodic-suspension", PERIODIC_FIBER)])
+@pytest.mark.parametrize("name, sections", [("quickstart", {}), ("quickstart", {"time": {"fiber_scheme": "implicit"}}),
+                                            ("periodic-suspension", {}), ("periodic-suspension", PERIODIC_FIBER)])
 def test_resume_equals_an_uninterrupted_run(tmp_path, name, sections):
     def scene(path, steps):
         s = tiny(name, tmp_path, steps=steps, **sections)
@@ -314,11 +314,13 @@ def test_example_scenes_validate_and_run_shrunk(path, tmp_path):
         assert np.all(np.isfinite(run.diagnostic("order_mean")))
 
 
-def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path):
+@pytest.mark.parametrize("scheme", ["explicit", "implicit"])
+def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path, scheme):
     # the example periodic fiber scene: active force from the Q spectra plus the spread fiber
     # force (StokesSolver::solve_adding), closure, spreading and the fiber, all in parallel
     data = Scene.from_toml(EXAMPLES[[p.stem for p in EXAMPLES].index("periodic-fiber")]).to_dict()
     data["domain"]["n"] = 16
+    data["time"]["fiber_scheme"] = scheme
     data["time"].update(steps=6, t_end=0.0)
     data["fiber"]["relax_steps"] = 30
     before = activefiber.get_num_threads()

@@ -358,10 +358,25 @@ def euler_time_step_limit(h: float, K: float, E: float, kernel: str = "bkp6") ->
     dict
         ``{"stretching", "bending", "dt"}`` with ``dt`` the smaller of the two.
     """
+    return time_step_limit(h, K, E, "explicit", kernel)
+
+
+def time_step_limit(h: float, K: float, E: float, scheme: str = "explicit", kernel: str = "bkp6") -> dict:
+    """Time-step limits of the fiber scheme ``"explicit"`` (forward Euler, as
+    :func:`euler_time_step_limit`) or ``"implicit"`` (the linearly implicit step, ``Δt < 400 h²/K``
+    and ``2100 h⁴/E``; docs/fiber.md, "Time schemes"), for the 6-point kernel.
+
+    Returns
+    -------
+    dict
+        ``{"stretching", "bending", "dt"}`` with ``dt`` the smaller of the two.
+    """
     if kernel != "bkp6":
         raise ValueError(f"kernel = {kernel!r} is not allowed; limits are known for 'bkp6' only")
+    if scheme not in _engine.FIBER_DT_CONSTANTS:
+        raise ValueError(f"scheme = {scheme!r} is not allowed; expected one of {sorted(_engine.FIBER_DT_CONSTANTS)}")
     for name, v in (("h", h), ("K", K), ("E", E)):
         if not (math.isfinite(v) and v >= 0) or (name == "h" and v <= 0):
             raise ValueError(f"{name} = {v!r} is not allowed; expected a finite value >= 0 (h > 0)")
-    stretching, bending = _engine.fiber_euler_dt_limit(float(h), float(K), float(E))
+    stretching, bending = _engine.fiber_dt_limit(float(h), float(K), float(E), scheme)
     return {"stretching": stretching, "bending": bending, "dt": min(stretching, bending)}

@@ -144,16 +144,19 @@ class Tracers:
 class Time:
     """Time stepping (first-order IMEX).
 
-    dt                 time step, > 0 (default 0.005, the paper scenes' value); refused beyond the explicit fiber limit unless allowed
+    dt                 time step, > 0 (default 0.005, the paper scenes' value); refused beyond the fiber scheme's limit unless allowed
     steps              number of steps, integer >= 1; ignored when t_end > 0
     t_end              final time (0: use steps), >= 0
     allow_unstable_dt  run with a dt beyond the fiber stability limit
+    fiber_scheme       "explicit" (forward Euler) or "implicit" (linearly implicit in the fiber's own
+                       elastic force through a local self-mobility; stable at larger dt, docs/fiber.md)
     """
 
     dt: float = _spec(0.005, "> 0", _positive)
     steps: int = _spec(100, "integer >= 1", lambda v: v >= 1)
     t_end: float = _spec(0.0, ">= 0 (0: use steps)", _nonneg)
     allow_unstable_dt: bool = _spec(False, "true or false")
+    fiber_scheme: str = _spec("explicit", "explicit or implicit", choices=("explicit", "implicit"))
 
     def total_steps(self) -> int:
         return max(1, round(self.t_end / self.dt)) if self.t_end > 0 else self.steps
@@ -358,11 +361,11 @@ class Scene:
 
 
     def fiber_dt_limit(self) -> float:
-        """Largest stable explicit fiber time step for this grid (inf without a fiber)."""
+        """Largest stable fiber time step of this grid and ``time.fiber_scheme`` (inf without a
+        fiber): the engine's limits dt < C_K h²/K, C_E h⁴/E (docs/model.md §2.9)."""
         if not self.fiber.enabled:
             return math.inf
-        # the engine's forward-Euler limits dt < C_K h²/K, C_E h⁴/E (docs/model.md §2.9)
-        return min(_engine.fiber_euler_dt_limit(float(self.domain.h), float(self.fiber.K), float(self.fiber.E)))
+        return min(_engine.fiber_dt_limit(float(self.domain.h), float(self.fiber.K), float(self.fiber.E), self.time.fiber_scheme))
 
     # ---- validation -----------------------------------------------------------------------
     def _range_problems(self, skip=frozenset()):
@@ -411,14 +414,17 @@ class Scene:
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:
             problems.append(("fiber.phi", self.fiber.phi, "needed (> 0) when fiber.length = 0"))
         problems += self._size_problems(valid)
-        if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt"):
+        if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt", "time.fiber_scheme"):
             return problems
         limit = self.fiber_dt_limit()
         if self.time.dt >= limit and not self.time.allow_unstable_dt:
+            scheme = self.time.fiber_scheme
+            c_k, c_e = _engine.FIBER_DT_CONSTANTS[scheme]
+            hint = " or time.fiber_scheme = \"implicit\"" if scheme == "explicit" else ""
             problems.append(("time.dt", self.time.dt,
-                             f"beyond the explicit fiber stability limit {limit:.4g} "
-                             f"(min of {_engine.FIBER_STRETCH_LIMIT:g} h²/K and {_engine.FIBER_BEND_LIMIT:g} h⁴/E at h = {self.domain.h:.4g}); "
-                             "lower dt or set time.allow_unstable_dt = true"))
+                             f"beyond the {scheme} fiber stability limit {limit:.4g} "
+                             f"(min of {c_k:g} h²/K and {c_e:g} h⁴/E at h = {self.domain.h:.4g}); "
+                             f"lower dt{hint}, or set time.allow_unstable_dt = true"))
         return problems
 
     def validate(self) -> "Scene":

@@ -9,6 +9,7 @@
 
 use crate::domain::{Flow, QSolver, SphereData};
 use crate::lagrangian::{Fiber, Mover, TangentField};
+use activefiber_fiber::FiberScheme;
 use crate::{Closure, EngineError, Stepper, Suspension, SuspensionParams};
 use activefiber_fiber::FiberParams;
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
@@ -40,6 +41,7 @@ pub struct FiberConfig {
     pub points: Vec<f64>,
     pub tangent_field: TangentField,
     pub r_h: f64,
+    pub scheme: FiberScheme,
 }
 
 /// Everything the step of one scene needs.
@@ -119,9 +121,13 @@ impl StepConfig {
         };
         let fiber = match fiber {
             None => None,
-            Some(FiberConfig { mut params, points, tangent_field, r_h }) => {
+            Some(FiberConfig { mut params, points, tangent_field, r_h, scheme }) => {
                 params.beta = beta;
-                Some(Fiber::new(grid, kernel, params, points, tangent_field, r_h)?)
+                let mut fiber = Fiber::new(grid, kernel, params, points, tangent_field, r_h)?;
+                if scheme == FiberScheme::Implicit {
+                    fiber.use_implicit(crate::local_mobility(kernel, grid.h())?)?;
+                }
+                Some(fiber)
             }
         };
         let tracers = tracers.map(|x| Mover::new(grid, kernel, x)).transpose()?;

@@ -2,7 +2,7 @@
 //! moved by the interpolated velocity) and passive tracers (moved only).
 
 use crate::EngineError;
-use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics, FiberParams, StretchStats};
+use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics, FiberParams, FiberScheme, ImplicitStep, LocalMobility, StretchStats};
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{Kernel, Placement, Spreader};
 
@@ -35,11 +35,18 @@ impl Mover {
     }
     /// `X += dt S*[u](X)` with the weights of the last [`Mover::locate`].
     pub fn advance(&mut self, u: &[f64], dt: f64) -> Result<(), EngineError> {
+        self.update_with(u, |x, v| {
+            for (x, v) in x.iter_mut().zip(v) {
+                *x += dt * v;
+            }
+            Ok(())
+        })
+    }
+    /// Interpolate `u` at the points (weights of the last [`Mover::locate`]) and let `update`
+    /// move the points from their velocities.
+    pub fn update_with(&mut self, u: &[f64], update: impl FnOnce(&mut [f64], &[f64]) -> Result<(), EngineError>) -> Result<(), EngineError> {
         self.faces.interpolate(u, 3, &mut self.velocity)?;
-        for (x, v) in self.x.iter_mut().zip(&self.velocity) {
-            *x += dt * v;
-        }
-        Ok(())
+        update(&mut self.x, &self.velocity)
     }
     pub fn spreader(&self) -> &Spreader {
         &self.faces
@@ -61,6 +68,8 @@ pub struct Fiber {
     tau_scale: f64,
     values: Vec<f64>,
     last_energy: Energy,
+    /// The implicit step's mobility model and buffers; `None` for forward Euler.
+    implicit: Option<(LocalMobility, ImplicitStep)>,
 }
 
 impl Fiber {
@@ -84,7 +93,35 @@ impl Fiber {
             tau_scale: std::f64::consts::PI * r_h * r_h,
             values: vec![0.0; comps * m],
             last_energy: Energy::default(),
+            implicit: None,
         })
+    }
+
+    /// Advance with the linearly implicit step and this local mobility from now on.
+    pub fn use_implicit(&mut self, mobility: LocalMobility) -> Result<(), EngineError> {
+        mobility.validate()?;
+        self.implicit = Some((mobility, ImplicitStep::new()));
+        Ok(())
+    }
+
+    pub fn scheme(&self) -> FiberScheme {
+        if self.implicit.is_some() {
+            FiberScheme::Implicit
+        } else {
+            FiberScheme::Explicit
+        }
+    }
+
+    /// Step 3 of the time step: move the points (located by the last [`Fiber::evaluate`]) with
+    /// the velocity `u`, by the fiber's scheme.
+    pub fn advance(&mut self, u: &[f64], dt: f64) -> Result<(), EngineError> {
+        match self.implicit.as_mut() {
+            None => self.mover.advance(u, dt),
+            Some((mobility, step)) => {
+                let (params, mobility) = (self.params, *mobility);
+                self.mover.update_with(u, |x, v| Ok(step.advance(x, v, &params, &mobility, dt)?))
+            }
+        }
     }
 
     /// Locate the points, interpolate Q at the segment midpoints and compute the forces `F^n`

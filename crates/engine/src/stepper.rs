@@ -3,7 +3,8 @@
 //!
 //! 1. fiber: Q at the segment midpoints, forces `F^n` spread to the faces, tangent field `T^n`;
 //! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip);
-//! 3. fiber and tracers: `X^{n+1} = X^n + Δt S*[u^n](X^n)`;
+//! 3. fiber and tracers: `X^{n+1} = X^n + Δt S*[u^n](X^n)` (the fiber optionally linearly
+//!    implicit in its own elastic force, [`crate::FiberScheme`]);
 //! 4. Q: `(I - κΔ) Q^{n+1} (+ B Λ) = H^n` with the closure contracted once per point.
 //!
 //! In a periodic box the Q solve of step 4 also forms the spectra of the next step's active
@@ -301,7 +302,7 @@ impl Stepper {
         }
         // 3. Lagrangian points move with the current velocity.
         if let Some(fiber) = self.fiber.as_mut() {
-            timers.time(Phase::Spreading, || fiber.mover.advance(&self.u, dt))?;
+            timers.time(Phase::Spreading, || fiber.advance(&self.u, dt))?;
         }
         if let Some(tr) = self.tracers.as_mut() {
             timers.time(Phase::Spreading, || tr.locate().and_then(|_| tr.advance(&self.u, dt)))?;

@@ -23,7 +23,7 @@
 //! an isolated fiber. Bending-limited (open arc, K = 1e-2, E = 1e-2): stable at 0.8× and 2×,
 //! blow-up at step 18 at 4× and 14 at 8×.
 
-use activefiber_engine::{EngineError, Fiber, Flow, Stepper, TangentField};
+use activefiber_engine::{local_mobility, EngineError, Fiber, FiberScheme, Flow, Stepper, TangentField};
 use activefiber_fiber::{euler_time_step_limit, stretch_stats, FiberParams};
 use activefiber_grid::{Grid, StokesSolver};
 use activefiber_ib::kernel;
@@ -78,15 +78,30 @@ struct Outcome {
 /// Run the fiber-only periodic scene (n = 16, box 2, h = 1/8) with the fiber `shape(m, ds, h)`
 /// at `fraction` of the Euler limit for at most `steps` steps.
 fn run(shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds_over_h: f64, segments: usize, steps: u64) -> Outcome {
+    run_scheme(FiberScheme::Explicit, shape, fraction, k, e, ds_over_h, segments, steps).0
+}
+
+/// The fiber-only periodic stepper with `shape` at `fraction` of the Euler limit, by `scheme`.
+fn stepper(scheme: FiberScheme, shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds_over_h: f64, segments: usize) -> (Stepper, f64) {
     let grid = Grid::new(16, 2.0).unwrap();
     let h = grid.h();
     let params = FiberParams { e, k, beta: 0.0, ds: ds_over_h * h };
     let x = shape(segments, params.ds, h);
     let st0 = stretch_stats(&x, params.ds).unwrap();
     let initial_stretch = st0.max.abs().max(st0.min.abs());
-    let fiber = Fiber::new(grid, kernel("bkp6").unwrap(), params, x, TangentField::Vector, 1.4685 * h).unwrap();
+    let bkp6 = kernel("bkp6").unwrap();
+    let mut fiber = Fiber::new(grid, bkp6, params, x, TangentField::Vector, 1.4685 * h).unwrap();
+    if scheme == FiberScheme::Implicit {
+        fiber.use_implicit(local_mobility(bkp6, h).unwrap()).unwrap();
+    }
     let dt = fraction * euler_time_step_limit(h, k, e).dt();
-    let mut st = Stepper::new(grid, dt, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap();
+    (Stepper::new(grid, dt, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap(), initial_stretch)
+}
+
+/// [`run`] by `scheme`; also returns the final fiber points.
+#[allow(clippy::too_many_arguments)]
+fn run_scheme(scheme: FiberScheme, shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds_over_h: f64, segments: usize, steps: u64) -> (Outcome, Vec<f64>) {
+    let (mut st, initial_stretch) = stepper(scheme, shape, fraction, k, e, ds_over_h, segments);
     let mut out = Outcome { blowup: None, max_stretch: 0.0, initial_stretch, final_stretch: initial_stretch, energy_rises: 0, energies: (f64::NAN, f64::NAN) };
     let mut previous = f64::INFINITY;
     for _ in 0..steps {
@@ -95,7 +110,7 @@ fn run(shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds
             Err(err @ EngineError::Blowup { .. }) => {
                 let EngineError::Blowup { step, field, .. } = err else { unreachable!() };
                 out.blowup = Some((step, field, err.to_string()));
-                return out;
+                return (out, Vec::new());
             }
             Err(err) => panic!("unexpected error: {err}"),
         }
@@ -111,7 +126,7 @@ fn run(shape: fn(usize, f64, f64) -> Vec<f64>, fraction: f64, k: f64, e: f64, ds
         out.final_stretch = s.max.abs().max(s.min.abs());
         out.max_stretch = out.max_stretch.max(out.final_stretch);
     }
-    out
+    (out, st.fiber_points().unwrap().to_vec())
 }
 
 /// Below the limit: 300 steps complete, the energy falls at every step, the stretch stays bounded.
@@ -183,4 +198,50 @@ fn a_fiber_far_outside_every_scale_of_the_scene_is_reported_as_a_blow_up() {
     st.set_state(0, 0.0, None, Some(&far), None, None).unwrap();
     let err = st.run(1).expect_err("a fiber 1e12 box sides away has blown up");
     assert!(matches!(err, EngineError::Blowup { step: 1, field: "fiber", .. }), "{err}");
+}
+
+/// The implicit scheme (docs/fiber.md, "Time schemes") on the scenes that blow up explicitly at
+/// 3× (dense coil, stretching) and 8× (arc, bending) the limit: at 10× and 30× every step
+/// completes and the stretch relaxes. Measured: the coil relaxes from 0.0174 to below 0.004 at
+/// both ds; the run is stable at 100× as well.
+#[test]
+fn implicit_scheme_is_stable_at_ten_and_thirty_times_the_explicit_limit() {
+    for fraction in [10.0, 30.0] {
+        for (ds_over_h, segments) in [(0.5, 100), (1.0, 50)] {
+            let name = format!("implicit coil, ds = {ds_over_h} h, {fraction}x");
+            let (o, _) = run_scheme(FiberScheme::Implicit, coil, fraction, 1.0, 1e-4, ds_over_h, segments, 300);
+            eprintln!("{name}: |stretch| {:.2e} -> {:.2e} (max {:.2e}), energy {:.3e} -> {:.3e}", o.initial_stretch, o.final_stretch, o.max_stretch, o.energies.0, o.energies.1);
+            assert!(o.blowup.is_none(), "{name}: {:?}", o.blowup);
+            assert!(o.max_stretch <= o.initial_stretch, "{name}: stretch grew to {}", o.max_stretch);
+            assert!(o.final_stretch < 0.5 * o.initial_stretch, "{name}: the stretch did not relax");
+            assert!(o.energies.1 < o.energies.0, "{name}: the energy did not fall: {:?}", o.energies);
+        }
+        let name = format!("implicit bending-limited arc, {fraction}x");
+        let (o, _) = run_scheme(FiberScheme::Implicit, arc, fraction, 1e-2, 1e-2, 0.5, 30, 300);
+        assert!(o.blowup.is_none(), "{name}: {:?}", o.blowup);
+        assert!(o.max_stretch <= 1.0 && o.energies.1 < o.energies.0, "{name}: stretch {}, energies {:?}", o.max_stretch, o.energies);
+    }
+}
+
+/// The implicit scheme is consistent and first order: over a fixed time, its distance to a
+/// fine explicit reference halves when dt halves (ratio in [1.6, 2.5]).
+#[test]
+fn implicit_scheme_converges_at_first_order_to_the_explicit_reference() {
+    let (k, e, ds_over_h, segments) = (1.0, 1e-4, 0.5, 100);
+    // 0.8 of the limit for 40 steps: the time span of every run below
+    let steps_at = |fraction: f64| (40.0 * 0.8 / fraction).round() as u64;
+    let (_, reference) = run_scheme(FiberScheme::Explicit, coil, 0.05, k, e, ds_over_h, segments, steps_at(0.05));
+    let error = |scheme, fraction| {
+        let (o, x) = run_scheme(scheme, coil, fraction, k, e, ds_over_h, segments, steps_at(fraction));
+        assert!(o.blowup.is_none());
+        x.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
+    };
+    let (coarse, fine) = (error(FiberScheme::Implicit, 0.8), error(FiberScheme::Implicit, 0.4));
+    let ratio = coarse / fine;
+    // Measured: 4.07e-3 and 2.03e-3 (ratio 2.01); forward Euler at the same dt is 5.3e-5 and
+    // 1.9e-5: the implicit step trades the transient of the stiff stretching modes (here the
+    // whole motion: a 2% stretch relaxing) for stability, which is what the work-precision
+    // study in benchmarks/ weighs on the paper's scene.
+    eprintln!("implicit: max |X - X_ref| = {coarse:.3e} at 0.8x, {fine:.3e} at 0.4x");
+    assert!((1.6..2.5).contains(&ratio), "error ratio {ratio} for dt halved");
 }

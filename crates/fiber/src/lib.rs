@@ -1,6 +1,7 @@
 //! The discrete fiber of activefiber: its energy, the exact forces (minus the gradient of the
 //! discrete energy), unit tangents and stretch statistics, reproducible random initial
-//! conformations inside the sphere and their relaxation, and the explicit-Euler time-step limit.
+//! conformations inside the sphere and their relaxation, the linearly implicit step, and the
+//! time-step limits of both schemes.
 //!
 //! Owns: everything that depends only on the fiber points `X_0 … X_M` (flat `[x0 y0 z0 x1 …]`
 //! slices of `3(M+1)` doubles), the spacing `Δs`, the moduli and the alignment tensor at the
@@ -41,6 +42,7 @@
 
 mod error;
 mod geometry;
+mod implicit;
 mod mechanics;
 mod relax;
 mod rng;
@@ -49,10 +51,11 @@ mod walk;
 
 pub use error::FiberError;
 pub use geometry::{ghost_points, second_differences, segment_midpoints, stretch_stats, tangents, StretchStats};
+pub use implicit::{ImplicitStep, LocalMobility};
 pub use mechanics::{Energy, FiberMechanics, FiberParams};
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};
 pub use rng::SplitMix64;
-pub use stability::{euler_time_step_limit, EulerLimit, BKP6_BEND, BKP6_STRETCH};
+pub use stability::{euler_time_step_limit, time_step_limit, EulerLimit, FiberScheme, BKP6_BEND, BKP6_STRETCH, IMPLICIT_BEND, IMPLICIT_STRETCH};
 pub use walk::random_walk;
 
 /// Number of points handled by one rayon task. Fixed, so partitions (and every reduction) are

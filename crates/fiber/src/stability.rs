@@ -1,4 +1,5 @@
-//! Explicit-Euler time-step limit of a fiber advected by the IB velocity (docs/model.md §2.9).
+//! Time-step limits of a fiber advected by the IB velocity (docs/model.md §2.9), for forward
+//! Euler and for the linearly implicit step ([`crate::ImplicitStep`]).
 //!
 //! The fiber moves with `∂X/∂t = S*[u]`, `u` the Stokes response to `S[F]`, so its stiffest modes
 //! relax at rates set by the regularized mobility, of order `K/h²` (stretching) and `E/h⁴`
@@ -7,7 +8,7 @@
 //! `Δt < 50 h²/K` (measured, see `BKP6_STRETCH`; 140 is published) and `Δt < 70 h⁴/E`.
 //! `crates/engine/tests/time_step_limit.rs` runs the coupled step at 0.8× and past the limit.
 
-/// Forward-Euler limits in simulation time units; a modulus of zero gives `f64::INFINITY`.
+/// Time-step limits in simulation time units; a modulus of zero gives `f64::INFINITY`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EulerLimit {
     pub stretching: f64,
@@ -33,8 +34,39 @@ pub const BKP6_BEND: f64 = 70.0;
 
 /// The 6-point-kernel forward-Euler limits for grid spacing `h` and moduli `K`, `E`.
 pub fn euler_time_step_limit(h: f64, k: f64, e: f64) -> EulerLimit {
+    time_step_limit(h, k, e, FiberScheme::Explicit)
+}
+
+/// How the fiber's points advance in time (docs/fiber.md, "Time schemes").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FiberScheme {
+    /// Forward Euler, `Xⁿ⁺¹ = Xⁿ + Δt S*[uⁿ]`.
+    Explicit,
+    /// The linearly implicit step in the fiber's own elastic force ([`crate::ImplicitStep`]).
+    Implicit,
+}
+
+/// Stretching constant of the implicit step's limit `Δt < C h²/K` (6-point kernel), 8× the
+/// explicit one. Measured in the paper's sphere scene (benchmarks/results/fiber_dt.md): stable
+/// at 600 and unstable at 1000 at n = 48 (β = 0.2 and 0), stable at 500 and unstable at 800 at
+/// n = 64 (blow-up within 10 steps); 400 keeps a margin of 1.25 at n = 64. What fails there is
+/// not the fiber's own stiffness (a local mobility 4× or 8× larger changes nothing) but Q: its
+/// explicit step in the strong flow gradients that the fiber's residual elastic forces make
+/// next to it (Q leaves its feasible set first, then the fiber follows).
+pub const IMPLICIT_STRETCH: f64 = 400.0;
+/// Bending constant of the implicit step's limit `Δt < C h⁴/E`: 30× the explicit one, where the
+/// bending-limited arc of `crates/engine/tests/time_step_limit.rs` is tested stable (the
+/// bending energy is quadratic, so the step treats it exactly; no larger factor was searched).
+pub const IMPLICIT_BEND: f64 = 30.0 * BKP6_BEND;
+
+/// The 6-point-kernel limits of `scheme` for grid spacing `h` and moduli `K`, `E`.
+pub fn time_step_limit(h: f64, k: f64, e: f64, scheme: FiberScheme) -> EulerLimit {
+    let (c_k, c_e) = match scheme {
+        FiberScheme::Explicit => (BKP6_STRETCH, BKP6_BEND),
+        FiberScheme::Implicit => (IMPLICIT_STRETCH, IMPLICIT_BEND),
+    };
     let lim = |c: f64, modulus: f64| if modulus > 0.0 { c / modulus } else { f64::INFINITY };
-    EulerLimit { stretching: lim(BKP6_STRETCH * h * h, k), bending: lim(BKP6_BEND * h.powi(4), e) }
+    EulerLimit { stretching: lim(c_k * h * h, k), bending: lim(c_e * h.powi(4), e) }
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, 
 use ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use std::sync::Mutex;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -217,11 +218,22 @@ fn fiber_min_nonneighbour_distance(py: Python<'_>, x: &Bound<'_, PyAny>, cutoff:
     detached(py, || fiber::min_nonneighbour_distance(xs, cutoff))
 }
 
-/// `(stretching, bending)` forward-Euler time-step limits of the 6-point kernel.
+/// `(stretching, bending)` time-step limits of the 6-point kernel for the fiber scheme
+/// `"explicit"` or `"implicit"`.
 #[pyfunction]
-fn fiber_euler_dt_limit(h: f64, k: f64, e: f64) -> (f64, f64) {
-    let lim = fiber::euler_time_step_limit(h, k, e);
-    (lim.stretching, lim.bending)
+#[pyo3(signature = (h, k, e, scheme="explicit"))]
+fn fiber_dt_limit(h: f64, k: f64, e: f64, scheme: &str) -> PyResult<(f64, f64)> {
+    let lim = fiber::time_step_limit(h, k, e, fiber_scheme(scheme)?);
+    Ok((lim.stretching, lim.bending))
+}
+
+/// The fiber scheme named `name` (`time.fiber_scheme` of a scene).
+pub fn fiber_scheme(name: &str) -> PyResult<fiber::FiberScheme> {
+    match name {
+        "explicit" => Ok(fiber::FiberScheme::Explicit),
+        "implicit" => Ok(fiber::FiberScheme::Implicit),
+        other => Err(PyValueError::new_err(format!("time.fiber_scheme = {other:?} is not allowed; expected \"explicit\" or \"implicit\""))),
+    }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -236,6 +248,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fiber_relax_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_relax, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_min_nonneighbour_distance, m)?)?;
-    m.add_function(wrap_pyfunction!(fiber_euler_dt_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_dt_limit, m)?)?;
     Ok(())
 }

@@ -72,7 +72,8 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
             };
             let ds = field::<f64>(scene, "fiber", "ds_over_h")? * grid.h();
             let r_h = r_h.ok_or_else(|| PyValueError::new_err("r_h: a scene with a fiber needs its hydrodynamic radius (activefiber.ib.hydrodynamic_radius)"))?;
-            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, tangent_field, r_h })
+            let scheme = crate::fiber::fiber_scheme(&field::<String>(scene, "time", "fiber_scheme")?)?;
+            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, tangent_field, r_h, scheme })
         }
     };
     Ok(StepConfig { grid, dt: field(scene, "time", "dt")?, kernel: kern, domain, suspension, fiber, tracers })

@@ -39,8 +39,9 @@ impl Default for DomainOptions {
 /// and `helmholtz` factors of `Nb × Nb` (each matrix is factored in place, so formation needs no
 /// second copy).
 pub fn matrix_bytes(nb: usize, helmholtz: usize) -> u64 {
-    let nb = nb as u64;
-    8 * (9 * nb * nb + helmholtz as u64 * nb * nb)
+    // saturating: a marker count far too large must give "too large", not wrap around
+    let square = (nb as u64).saturating_mul(nb as u64);
+    square.saturating_mul(9 + helmholtz as u64).saturating_mul(8)
 }
 
 /// `MemAvailable` of `/proc/meminfo` in bytes (`None` where it cannot be read).
@@ -86,9 +87,10 @@ pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> 
             allowed: format!("the markers (radius {outer}) plus the kernel support ({} = {} h of kernel {}) must fit in the half box {half}", support, kernel.width() / 2, kernel.name()),
         });
     }
-    let markers = Markers::with_spacing(r - opts.inset_h * h, s * h)?;
-    check_memory(matrix_bytes(markers.len(), 1))?;
-    Ok(markers)
+    // the matrices' memory is checked from the marker count before the markers are placed
+    let count = Markers::count_for_spacing(r - opts.inset_h * h, s * h)?;
+    check_memory(matrix_bytes(count, 1))?;
+    Markers::fibonacci(r - opts.inset_h * h, count)
 }
 
 /// The cache key of the factor of `op` for this scene.

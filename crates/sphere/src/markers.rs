@@ -47,12 +47,21 @@ impl Markers {
     /// area / (c spacing²)` its measured mean nearest-neighbour distance equals `spacing` for
     /// `c ≈ 1.07` (a perfect hexagonal lattice would have `c = √3/2`).
     pub fn with_spacing(radius: f64, spacing: f64) -> Result<Self, SphereError> {
+        Self::fibonacci(radius, Self::count_for_spacing(radius, spacing)?)
+    }
+
+    /// How many markers [`Markers::with_spacing`] places: known before any allocation, so the
+    /// memory their matrices need can be checked first.
+    pub fn count_for_spacing(radius: f64, spacing: f64) -> Result<usize, SphereError> {
         if !(spacing.is_finite() && spacing > 0.0) {
             return Err(SphereError::Invalid { name: "marker_spacing", value: spacing.to_string(), allowed: "a positive finite length".into() });
         }
         let area = 4.0 * std::f64::consts::PI * radius * radius;
-        let count = (area / (SPACING_AREA * spacing * spacing)).round().max(4.0) as usize;
-        Self::fibonacci(radius, count)
+        let count = (area / (SPACING_AREA * spacing * spacing)).round().max(4.0);
+        if !(count < usize::MAX as f64 / 64.0) {
+            return Err(SphereError::Invalid { name: "marker_spacing", value: spacing.to_string(), allowed: format!("a spacing that gives a countable number of markers on radius {radius}") });
+        }
+        Ok(count as usize)
     }
 
     pub fn len(&self) -> usize {

@@ -46,4 +46,13 @@ fn test_bad_scenes_are_refused_before_formation() {
         }
         other => panic!("expected TooLarge, got {:?}", other.err()),
     }
+    // a spacing so fine that the markers alone would not fit (1e-4 h: ~1e10 markers, 240 GB of
+    // points) is refused from the count, before any marker is placed (it used to abort)
+    for s in [1e-4, 1e-9, f64::MIN_POSITIVE] {
+        match domain(16, 4.0, DomainOptions { spacing_h: s, ..Default::default() }) {
+            Err(SphereError::TooLarge { needed, .. }) => assert!(needed > 1 << 40, "{s}: {needed}"),
+            Err(SphereError::Invalid { name, .. }) => assert_eq!(name, "marker_spacing"),
+            other => panic!("{s}: expected a refusal, got {:?}", other.err()),
+        }
+    }
 }

@@ -1,0 +1,131 @@
+"""Speed against error of the whole coupled step, for both fiber schemes.
+
+The paper's sphere scene (β = 0.2, φ = 0.15, the n = 32 reproduction grid: box 2.8) is run to a
+short horizon (t = 2 by default: long enough for the stretch to reach its quasi-static balance,
+short enough that trajectories have not decorrelated) at several dt, given as C = dt K / h²,
+with the explicit and the implicit fiber scheme. Each run is compared with a reference run at a
+much smaller dt (explicit, C = 2.5) in the fiber positions, Q and the velocity; the reference's
+own error is estimated by Richardson from a second run at twice its dt (first order: error of
+the reference ≈ its distance to the C = 5 run).
+
+Errors are relative: rms over points (or cells) of the difference divided by the rms of the
+reference's field (for X, of its displacement since t = 0). Wall time is the stepping only (no
+build), on one thread.
+
+Usage: python benchmarks/work_precision.py [--n 32] [--t-end 2] [--threads 1]
+Writes results/work_precision.md and results/work_precision.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _common import RESULTS, header, table, write
+
+REFERENCE_C = 2.5
+CASES = [("explicit", c) for c in (5.0, 10.0, 20.0, 40.0)] + [("implicit", c) for c in (10.0, 20.0, 40.0, 100.0, 200.0, 400.0)]
+
+
+def scene(n: int, c: float, scheme: str, t_end: float):
+    from activefiber import Scene
+
+    d = Scene.builtin("paper-beta0.2").to_dict()
+    length = 2.8 if n == 32 else 2.4
+    d["domain"].update(n=n, length=length)
+    h = length / n
+    steps = math.ceil(t_end / (c * h**2 / d["fiber"]["K"]))
+    d["time"].update(dt=t_end / steps, steps=steps, t_end=0.0, allow_unstable_dt=True, fiber_scheme=scheme)
+    d["fiber"]["relax_steps"] = 2000
+    d["output"].update(path=str(Path(tempfile.mkdtemp()) / "wp.h5"), fields="none")
+    return Scene.from_dict(d), steps
+
+
+def run(n: int, c: float, scheme: str, t_end: float):
+    """Final (X, X0, Q, u) and the stepping wall time of one case."""
+    from activefiber import Simulation
+
+    sc, steps = scene(n, c, scheme, t_end)
+    sim = Simulation(sc, cache_dir=str(Path.home() / ".cache" / "activefiber")).build()
+    x0 = np.array(sim.stepper.fiber())
+    t0 = time.perf_counter()
+    sim.stepper.run(steps)
+    wall = time.perf_counter() - t0
+    return np.array(sim.stepper.fiber()), x0, np.array(sim.stepper.q()), np.array(sim.stepper.velocity()), wall, steps, sc.time.dt
+
+
+def rel(a, b, scale):
+    return float(np.sqrt(np.mean((a - b) ** 2)) / scale)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=32)
+    ap.add_argument("--t-end", type=float, default=2.0)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    import activefiber
+
+    activefiber.set_num_threads(args.threads)
+    ref = run(args.n, REFERENCE_C, "explicit", args.t_end)
+    half = run(args.n, 2 * REFERENCE_C, "explicit", args.t_end)
+    xr, x0, qr, ur = ref[:4]
+    scales = (np.sqrt(np.mean((xr - x0) ** 2)), np.sqrt(np.mean((qr - qr.mean(axis=(1, 2, 3), keepdims=True)) ** 2)), np.sqrt(np.mean(ur**2)))
+
+    def errors(case):
+        x, _, q, u = case[:4]
+        return [rel(x, xr, scales[0]), rel(q, qr, scales[1]), rel(u, ur, scales[2])]
+
+    rows = [["explicit (reference)", REFERENCE_C, ref[6], ref[5], *["≈ %.2e" % e for e in errors(half)], f"{ref[4]:.1f}"]]
+    results = []
+    for scheme, c in CASES:
+        try:
+            case = run(args.n, c, scheme, args.t_end)
+        except activefiber.errors.NumericalError as e:
+            rows.append([scheme, c, "-", "-", "blew up", "", "", str(e)[:60]])
+            print(rows[-1], flush=True)
+            continue
+        err = errors(case)
+        results.append((scheme, c, case[4], err))
+        rows.append([scheme, c, f"{case[6]:.4g}", case[5], *[f"{e:.2e}" for e in err], f"{case[4]:.1f}"])
+        print(rows[-1], flush=True)
+    notes = (f"The paper's sphere scene (β = 0.2), n = {args.n}, to t = {args.t_end:g}, one seed; dt = C h²/K rounded so "
+             f"the steps end at t = {args.t_end:g}. Errors against the explicit run at C = {REFERENCE_C:g}: relative rms of "
+             "the fiber positions (scaled by the reference's rms displacement), of Q (scaled by its rms deviation from "
+             "the mean) and of u; the reference row gives its own error estimate (distance to the run at 2× its dt, "
+             f"first order). Wall: stepping only, {args.threads} thread(s). Explicit runs past C = 50 blow up "
+             "(benchmarks/results/fiber_dt.md).")
+    write("work_precision", header("Work against precision of the coupled step, both fiber schemes", notes) + "\n"
+          + table(["scheme", "C = dt K/h²", "dt", "steps", "err X", "err Q", "err u", "wall (s)"], rows))
+    figure(results, RESULTS / "work_precision.png")
+
+
+def figure(results, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4), constrained_layout=True)
+    for ax, k, name in zip(axes, range(3), ("fiber X", "Q", "u")):
+        for scheme, marker in (("explicit", "o"), ("implicit", "s")):
+            pts = [(w, e[k]) for s, c, w, e in results if s == scheme]
+            if pts:
+                w, e = zip(*pts)
+                ax.loglog(w, e, marker=marker, label=scheme)
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel(f"relative error, {name}")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("RAYON_NUM_THREADS", "1")
+    main()
