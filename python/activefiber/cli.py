@@ -189,6 +189,24 @@ def _cmd_movie(args) -> int:
     return 0
 
 
+def _cmd_recover(args) -> int:
+    """Copy the intact frames and checkpoint of a damaged (cut) run file into a new run file."""
+    from pathlib import Path
+
+    from .output import recover
+
+    out = Path(args.output or Path(args.run).with_suffix(".recovered.h5"))
+    try:
+        survived = recover(args.run, out, overwrite=args.overwrite)
+    except (ValueError, OSError) as e:  # DamagedRunError and OutputExistsError among them
+        print(f"activefiber recover: {e}", file=sys.stderr)
+        return 2
+    then = (f"continue the run with `activefiber run SCENE -o {out} --resume`" if survived.checkpoints else
+            "a --resume of it starts the run again and replaces them (keep a copy)")
+    print(f"activefiber recover: {args.run}: {survived.describe()}; copied into {out}; {then}", file=sys.stderr)
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     """Run or resume the reproduction's run set into a directory (finished runs are skipped)."""
     from .reproduce import RUNS, figures_and_tables, run_all, status
@@ -262,6 +280,11 @@ def _build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="local cluster: worker processes, one run each (default: cores)")
     sw.add_argument("--threads-per-run", type=int, default=1, help="engine threads of each run (default 1)")
     sw.set_defaults(func=_cmd_sweep)
+    rec = sub.add_parser("recover", help="copy the intact frames of a damaged (cut) run file into a new one")
+    rec.add_argument("run", help="the damaged run file (.h5); it is only read")
+    rec.add_argument("-o", "--output", help="the new run file (default: RUN.recovered.h5)")
+    rec.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    rec.set_defaults(func=_cmd_recover)
     rep = sub.add_parser("reproduce", help="run or resume the paper's reproduction run set into a directory")
     rep.add_argument("directory", help="where the run files, scenes and logs go")
     rep.add_argument("--jobs", type=int, default=2, help="runs at a time, sharing the cores (default 2)")

@@ -19,7 +19,9 @@ Layout (format version 2, documented in ``docs/output.md``)::
 
 The file is written in HDF5's single-writer/multiple-reader (SWMR) mode and flushed after every
 frame and checkpoint, so a run killed at any moment leaves a file that :func:`open_run` reads up
-to the last complete frame, and whose newest valid checkpoint a resumed run restarts from.
+to the last complete frame, and whose newest valid checkpoint a resumed run restarts from. A file
+cut short (an interrupted copy, a full disk) is refused with the frames and checkpoint that
+survive; :func:`recover` copies those into a new run file.
 """
 
 from __future__ import annotations
@@ -78,6 +80,10 @@ class NoCheckpointError(ValueError):
     """A run file to resume holds no complete checkpoint (the run was killed before its first)."""
 
 
+class RunFormatError(ValueError):
+    """A file that is not an activefiber run file, or one written in a newer run-file format."""
+
+
 class DamagedRunError(ValueError):
     """A run file that is shorter than HDF5's own record of its end: cut by an interrupted copy,
     a full disk or a crash of the storage. Its data cannot be trusted and it is not read."""
@@ -117,13 +123,16 @@ def _end_of_file_address(path: Path) -> tuple[int, int, bool] | None:
 
 
 def check_intact(path) -> None:
-    """Raise :class:`DamagedRunError` if a closed file is shorter than the end HDF5 recorded.
+    """Raise :class:`DamagedRunError` if a closed file is shorter than the end HDF5 recorded,
+    saying which frames and checkpoint survive and how to recover them.
 
     HDF5 checks this itself, except when a file is opened for SWMR reading (as run files are, so
     that they can be read while written): a cut file then read missing rows as zeros or made the
     library search for minutes. A file a writer holds (or held when it was killed) is not
     checked: its recorded end runs ahead of the bytes on disk between flushes.
     """
+    from ._salvage import survey
+
     path = Path(path)
     found = _end_of_file_address(path)
     if found is None:
@@ -132,9 +141,37 @@ def check_intact(path) -> None:
     size = path.stat().st_size
     if writing or size >= base + end:
         return
+    survived = survey(path)
+    todo = "use a complete copy, or --overwrite to start the run again"
+    if survived.recoverable:
+        todo = f"`activefiber recover {path} -o RECOVERED.h5` copies them into a new run file; or {todo}"
     raise DamagedRunError(f"{path}: damaged: {size} bytes on disk of the {base + end} HDF5 recorded "
-                          "(the file was cut, e.g. by an interrupted copy or a full disk); it is not read. "
-                          "Use a complete copy, or --overwrite to start the run again")
+                          f"(the file was cut, e.g. by an interrupted copy or a full disk); it is not read: "
+                          f"{survived.describe()}. {todo[0].upper()}{todo[1:]}")
+
+
+def recover(path, out, overwrite: bool = False):
+    """Copy the intact frames and checkpoints of a damaged (cut) run file into a new run file.
+
+    ``out`` then reads with :func:`open_run` and continues with ``activefiber run --resume`` if
+    a checkpoint survived (otherwise a resume starts the run again). ``path`` is only read.
+    Returns the survey (``intact`` frames of ``frames``, surviving ``checkpoints``); raises
+    :class:`DamagedRunError` if the file's metadata is lost or nothing survives,
+    :class:`OutputExistsError` if ``out`` exists and ``overwrite`` is false.
+    """
+    from ._salvage import recover as _recover
+
+    return _recover(path, out, overwrite=overwrite)
+
+
+def check_format(path, f: h5py.File) -> None:
+    """Raise :class:`RunFormatError` unless ``f`` is a run file of a format this version reads."""
+    if f.attrs.get("format") != FORMAT:
+        raise RunFormatError(f"{path}: not an activefiber run file")
+    version = int(f.attrs["format_version"])
+    if version > FORMAT_VERSION:
+        raise RunFormatError(f"{path}: written in run-file format {version} by a newer activefiber; "
+                             f"this version reads formats 1 to {FORMAT_VERSION}: upgrade activefiber")
 
 
 class OutputExistsError(FileExistsError):
@@ -145,7 +182,7 @@ def _open_for_append(path: Path) -> h5py.File:
     """Open an existing run file for writing; a file left by a killed SWMR writer is first
     rewritten from a SWMR read (HDF5 refuses to reopen it for writing otherwise)."""
     if not h5py.is_hdf5(path):
-        raise ValueError(f"{path}: not an activefiber run file (not even HDF5)")
+        raise RunFormatError(f"{path}: not an activefiber run file (not even HDF5)")
     try:
         return h5py.File(path, "r+", libver="latest")
     except OSError:
@@ -263,8 +300,7 @@ class RunWriter:
                 ds.dims[axis].attach_scale(scales[dim])
 
     def _check_compatible(self, scene_toml):
-        if self.f.attrs.get("format") != FORMAT:
-            raise ValueError(f"{self.path}: not an activefiber run file")
+        check_format(self.path, self.f)
         differ = scene_differences(self.f.attrs.get("scene", ""), scene_toml)
         if differ:
             raise ValueError(f"{self.path}: was written for a different scene ({'; '.join(differ)}); "
@@ -346,17 +382,15 @@ class Run:
     def __init__(self, path):
         self.path = Path(path)
         if not h5py.is_hdf5(self.path):
-            raise ValueError(f"{self.path}: not an activefiber run file (not even HDF5)")
+            raise RunFormatError(f"{self.path}: not an activefiber run file (not even HDF5)")
         check_intact(self.path)
         self.f = h5py.File(self.path, "r", libver="latest", swmr=True)
-        if self.f.attrs.get("format") != FORMAT:
+        try:
+            check_format(self.path, self.f)
+        except RunFormatError:
             self.f.close()
-            raise ValueError(f"{self.path}: not an activefiber run file")
+            raise
         self.format_version = int(self.f.attrs["format_version"])
-        if self.format_version > FORMAT_VERSION:
-            self.f.close()
-            raise ValueError(f"{self.path}: written in run-file format {self.format_version} by a newer activefiber; "
-                             f"this version reads formats 1 to {FORMAT_VERSION}: upgrade activefiber")
         steps = self.f["frames/step"][...]
         complete = np.flatnonzero(steps >= 0)
         self.frames = int(complete[-1] + 1) if complete.size else 0
