@@ -121,4 +121,9 @@ def test_scenes_that_cannot_fit_or_exceed_the_memory_are_refused_naming_the_fiel
                        ({"fiber": {"ds_over_h": 1e-7}}, "fiber.ds_over_h")]:
         with pytest.raises(SceneError, match=rf"{name} = .*GB, more than the .* GB this machine has available"):
             Scene.from_dict(data)
+    # a marker spacing of 0.01 h at n = 256: 1.4e9 markers (32 GB for their coordinates alone)
+    # aborted the process in the engine before its matrix check; the boundary matrices need 80 bytes
+    # per marker pair, beyond any machine
+    with pytest.raises(SceneError, match=r"domain.marker_spacing = 0.01: .*GB.*sphere's boundary matrices"):
+        Scene.from_dict({"domain": {"n": 256, "marker_spacing": 0.01}, "time": {"allow_unstable_dt": True}})
     assert Scene.builtin("paper-beta0.2").fiber_points() == 3518  # L = 65.95 at ds = h/2: M = 3517

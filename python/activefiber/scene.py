@@ -41,6 +41,18 @@ def _spec(default, doc, check=None, choices=None):
     return field(default=default, metadata={"doc": doc, "check": check, "choices": choices})
 
 
+def _boundary_matrix_bytes_at_least(d) -> float:
+    """A lower bound on the bytes of the sphere's dense boundary matrices (at least ten
+    float64 matrices of markers² entries), counting markers as if each covered an area of
+    2 (spacing h)², more than the engine's: the engine allocates the markers before it checks
+    its matrices against the memory, and a spacing far too fine aborted the process there; a
+    lower bound refuses those scenes and never one the engine would accept."""
+    spacing = d.marker_spacing * d.h
+    radius = d.radius - d.marker_inset * d.h
+    markers = 4.0 * math.pi * radius * radius / (2.0 * spacing * spacing) if spacing > 0 else math.inf
+    return 80.0 * markers * markers
+
+
 def _positive(v):
     return v > 0
 
@@ -345,6 +357,13 @@ class Scene:
         # fiber point: its coordinates, forces, spreading weights and the relaxation's lists
         parts = {"domain.n": (d.n, 640.0 * float(d.n) ** 3),
                  "tracers.count": (self.tracers.count, 400.0 * self.tracers.count)}
+        matrices = 0.0
+        if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset"):
+            # n and the spacing (in h) set the marker count together: blame the spacing if lowered
+            matrices = _boundary_matrix_bytes_at_least(d)
+            key = "domain.marker_spacing" if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else "domain.n"
+            value, grid = parts.get(key, (d.marker_spacing, 0.0))
+            parts[key] = (value, grid + matrices)
         if fiber_ok:
             key = "fiber.length" if f.length > 0 else "fiber.ds_over_h"
             ds = f.ds_over_h * d.h
@@ -352,8 +371,10 @@ class Scene:
         total = sum(b for _, b in parts.values())
         if total > SHARE * avail:
             name, (value, _) = max(parts.items(), key=lambda kv: kv[1][1])
+            why = (" (mostly the sphere's boundary matrices: lower domain.n or raise domain.marker_spacing)"
+                   if matrices > total / 2 else "")
             problems.append((name, value, f"the scene needs about {total / 1e9:.3g} GB, more than the "
-                             f"{SHARE * avail / 1e9:.3g} GB this machine has available"))
+                             f"{SHARE * avail / 1e9:.3g} GB this machine has available{why}"))
         return problems
 
 
