@@ -200,6 +200,14 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
         assert run.steps[-1] == kept + 5 and np.all(run.steps == np.arange(run.frames))
 
 
+@pytest.mark.parametrize("threads", ["20000", "-3"])
+def test_thread_count_out_of_range_is_a_usage_error_without_traceback(tmp_path, threads):
+    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", "periodic-suspension", "-o", str(tmp_path / "x.h5"),
+                         "--threads", threads], capture_output=True, text=True)
+    assert rc.returncode == 2 and f"--threads {threads}: expected an integer in [1," in rc.stderr
+    assert "Traceback" not in rc.stderr and not (tmp_path / "x.h5").exists()
+
+
 def test_existing_output_is_refused_without_overwrite(tmp_path):
     out = tmp_path / "x.h5"
     out.write_bytes(b"keep me")

@@ -88,7 +88,11 @@ def _cmd_run(args) -> int:
     from .simulation import Simulation
 
     if args.threads:
-        set_num_threads(args.threads)
+        try:
+            set_num_threads(args.threads)
+        except ValueError as e:  # out of range: a usage error, named as the option
+            print(f"activefiber: --threads {args.threads}: {str(e).split('; ', 1)[-1]}", file=sys.stderr)
+            return 2
     try:
         scene = Scene.load(args.scene)
         sim = Simulation(scene, output=args.output, resume=args.resume, overwrite=args.overwrite,
