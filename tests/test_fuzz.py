@@ -119,6 +119,87 @@ API = textwrap.dedent(r'''
 ''')
 
 
+# Public functions the batch above does not call: the grid's own spreading and interpolation,
+# the sphere domain, the kernels and radii of ib, the fiber's helpers, the analysis statistics and
+# the run-file readers, each with wrong shapes, dtypes, non-finite values and bad sizes.
+API_MORE = textwrap.dedent(r'''
+    import json, os, random, tempfile
+    import numpy as np
+    import activefiber
+    from activefiber import analysis, fiber, ib, output
+    from activefiber.grid import PeriodicGrid, SphereDomain
+
+    rng = random.Random(11)
+    grid = PeriodicGrid(16, 4.0)
+    tmp = tempfile.mkdtemp()
+    with open(os.path.join(tmp, "text.h5"), "w") as f:
+        f.write("not a run")
+    BAD = [0, -1, 0.0, -2.5, float("nan"), float("inf"), 1e308, 1e-300, 10**12, "x", None]
+
+    def arrays():
+        shape = rng.choice([(), (0,), (3,), (0, 3), (5, 3), (5, 4), (50, 3), (3, 16, 16, 16), (16, 16, 16), (2, 5, 3)])
+        a = np.zeros(shape) + rng.choice([0.0, 0.3])
+        kind = rng.choice(["plain", "nan", "inf", "complex", "int", "f32", "object"])
+        if kind == "nan" and a.size:
+            a.flat[rng.randrange(a.size)] = np.nan
+        elif kind == "inf" and a.size:
+            a.flat[rng.randrange(a.size)] = np.inf
+        elif kind == "complex":
+            a = a + 1j
+        elif kind == "int":
+            a = a.astype(np.int64)
+        elif kind == "f32":
+            a = a.astype(np.float32)
+        elif kind == "object":
+            a = np.array(["a"] * max(1, a.size), dtype=object)
+        return a
+
+    kinds = ["center", "faces", "face_x", "edge", ""]
+    calls = [
+        lambda: grid.spread(arrays(), arrays(), rng.choice(kinds)),
+        lambda: grid.interpolate(arrays(), arrays(), rng.choice(kinds)),
+        lambda: SphereDomain(grid, rng.choice([1.0] + BAD), rng.choice([1.75] + BAD)),
+        lambda: SphereDomain(PeriodicGrid(16, 4.0), 1.0, 1.75, inset=rng.choice(BAD), tikhonov=rng.choice(BAD)),
+        lambda: ib.kernel(rng.choice(["bkp6", "peskin4", "", "gauss", 3])),
+        lambda: ib.point_force_velocity(grid, arrays(), arrays(), arrays()),
+        lambda: ib.hasimoto_radius(rng.choice(BAD), rng.choice(BAD)),
+        lambda: ib.hydrodynamic_radius(rng.choice(["bkp6", "nope"])),
+        lambda: fiber.sym6(arrays()),
+        lambda: fiber.ghost_points(arrays()),
+        lambda: fiber.second_differences(arrays(), rng.choice([0.1] + BAD)),
+        lambda: fiber.min_nonneighbour_distance(arrays(), rng.choice([0.1] + BAD)),
+        lambda: fiber.fiber_length(rng.choice(BAD), rng.choice([0.05] + BAD), rng.choice([1.0] + BAD)),
+        lambda: fiber.n_segments(rng.choice([1.0] + BAD), rng.choice([0.1] + BAD)),
+        lambda: fiber.euler_time_step_limit(rng.choice(BAD), rng.choice([1.0] + BAD), rng.choice([1e-4] + BAD)),
+        lambda: fiber.relax(arrays(), {"E": 1e-4, "K": 1.0, "beta": 0.0, "ds": 0.1}, max_steps=5),
+        lambda: analysis.displacement_correlation(arrays(), arrays(), rng.choice([10, 0, -3, 2.5])),
+        lambda: analysis.persistence_length(arrays()),
+        lambda: analysis.suspension_order(arrays(), "sym6", 0),
+        lambda: output.open_run(rng.choice([os.path.join(tmp, "missing.h5"), os.path.join(tmp, "text.h5"), tmp])),
+        lambda: output.recover(rng.choice([os.path.join(tmp, "missing.h5"), os.path.join(tmp, "text.h5"), tmp]),
+                               os.path.join(tmp, "out.h5")),
+    ]
+    out = {"cases": 0, "refused": 0, "ok": 0, "bad": [], "called": sorted({0})}
+    called = set()
+    for case in range(300):
+        i = rng.randrange(len(calls))
+        called.add(i)
+        out["cases"] += 1
+        try:
+            calls[i]()
+            out["ok"] += 1
+        except (ValueError, TypeError, MemoryError, OSError, activefiber.NumericalError) as e:
+            # OSError: a run file that does not exist or is a directory
+            if not str(e).strip():
+                out["bad"].append((i, f"{type(e).__name__} without a message"))
+            out["refused"] += 1
+        except Exception as e:
+            out["bad"].append((i, f"{type(e).__name__}: {str(e)[:200]}"))
+    out["called"] = len(called) == len(calls)
+    print(json.dumps(out))
+''')
+
+
 def run_batch(code):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, f"the batch process died (exit {p.returncode}): {p.stderr[-2000:]}"
@@ -135,3 +216,9 @@ def test_240_malformed_api_calls_each_raise_a_documented_error_or_succeed():
     out = run_batch(API)
     assert out["cases"] == 240 and out["bad"] == [], out["bad"][:5]
     assert out["refused"] > 120
+
+
+def test_300_malformed_calls_of_the_other_public_functions_each_raise_a_documented_error_or_succeed():
+    out = run_batch(API_MORE)
+    assert out["cases"] == 300 and out["called"] and out["bad"] == [], out["bad"][:5]
+    assert out["refused"] > 150

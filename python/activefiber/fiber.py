@@ -333,7 +333,10 @@ def fiber_length(phi: float, r_h: float, radius: float = 1.0) -> float:
             raise ValueError(f"{name} = {v!r} is not allowed; expected a finite value > 0")
     if phi >= 1:
         raise ValueError(f"phi = {phi!r} is not allowed; expected a volume fraction in (0, 1)")
-    return phi * (4.0 * math.pi * radius**3 / 3.0) / (math.pi * r_h**2)
+    length = phi * (4.0 * math.pi * radius**3 / 3.0) / (math.pi * r_h * r_h) if r_h * r_h > 0 else math.inf
+    if not math.isfinite(length):
+        raise ValueError(f"r_h = {r_h!r}, radius = {radius!r} is not allowed; they give no finite fiber length")
+    return length
 
 
 def default_ds(h: float) -> float:
@@ -342,8 +345,13 @@ def default_ds(h: float) -> float:
 
 
 def n_segments(length: float, ds: float) -> int:
-    """Number of segments ``M = round(L / ds)`` (at least 2)."""
-    return max(2, int(round(length / ds)))
+    """Number of segments ``M = round(L / ds)`` (at least 2); ``ValueError`` for a length and
+    spacing that give no finite count (a zero, non-finite or negative one)."""
+    count = length / ds if ds > 0 else math.inf
+    if not (length >= 0 and math.isfinite(count)):
+        raise ValueError(f"length = {length!r}, ds = {ds!r} is not allowed; expected a finite length >= 0 and "
+                         "a spacing ds > 0 giving a finite number of segments")
+    return max(2, int(round(count)))
 
 
 def euler_time_step_limit(h: float, K: float, E: float, kernel: str = "bkp6") -> dict:

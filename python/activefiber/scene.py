@@ -41,18 +41,6 @@ def _spec(default, doc, check=None, choices=None):
     return field(default=default, metadata={"doc": doc, "check": check, "choices": choices})
 
 
-def _boundary_matrix_bytes_at_least(d) -> float:
-    """A lower bound on the bytes of the sphere's dense boundary matrices (at least ten
-    float64 matrices of markers² entries), counting markers as if each covered an area of
-    2 (spacing h)², more than the engine's: the engine allocates the markers before it checks
-    its matrices against the memory, and a spacing far too fine aborted the process there; a
-    lower bound refuses those scenes and never one the engine would accept."""
-    spacing = d.marker_spacing * d.h
-    radius = d.radius - d.marker_inset * d.h
-    markers = 4.0 * math.pi * radius * radius / (2.0 * spacing * spacing) if spacing > 0 else math.inf
-    return 80.0 * markers * markers
-
-
 def _positive(v):
     return v > 0
 
@@ -348,7 +336,7 @@ class Scene:
                 problems.append(("fiber.length", f.length, f"fills {fraction:.3g} times the volume of radius {radius:g} "
                                  f"(cross-section π r_h², r_h = {r_h:.4g}); allowed: below "
                                  f"{volume / (math.pi * r_h * r_h):.4g} (volume fraction < 1)"))
-        from ._resources import SHARE, available_memory
+        from ._resources import SHARE, available_memory, boundary_matrix_bytes_at_least
 
         avail = available_memory()
         if avail is None or not valid("tracers.count"):
@@ -360,7 +348,7 @@ class Scene:
         matrices = 0.0
         if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset"):
             # n and the spacing (in h) set the marker count together: blame the spacing if lowered
-            matrices = _boundary_matrix_bytes_at_least(d)
+            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h)
             key = "domain.marker_spacing" if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else "domain.n"
             value, grid = parts.get(key, (d.marker_spacing, 0.0))
             parts[key] = (value, grid + matrices)
