@@ -179,7 +179,7 @@ API_MORE = textwrap.dedent(r'''
         lambda: output.recover(rng.choice([os.path.join(tmp, "missing.h5"), os.path.join(tmp, "text.h5"), tmp]),
                                os.path.join(tmp, "out.h5")),
     ]
-    out = {"cases": 0, "refused": 0, "ok": 0, "bad": [], "called": sorted({0})}
+    out = {"cases": 0, "refused": 0, "ok": 0, "bad": []}
     called = set()
     for case in range(300):
         i = rng.randrange(len(calls))
