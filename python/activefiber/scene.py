@@ -339,7 +339,7 @@ class Scene:
                 problems.append(("fiber.length", f.length, f"fills {fraction:.3g} times the volume of radius {radius:g} "
                                  f"(cross-section π r_h², r_h = {r_h:.4g}); allowed: below "
                                  f"{volume / (math.pi * r_h * r_h):.4g} (volume fraction < 1)"))
-        from ._resources import SHARE, available_memory
+        from ._resources import SHARE, available_memory, boundary_matrix_bytes_at_least
 
         avail = available_memory()
         if avail is None or not valid("tracers.count"):
@@ -348,6 +348,13 @@ class Scene:
         # fiber point: its coordinates, forces, spreading weights and the relaxation's lists
         parts = {"domain.n": (d.n, 640.0 * float(d.n) ** 3),
                  "tracers.count": (self.tracers.count, 400.0 * self.tracers.count)}
+        matrices = 0.0
+        if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset"):
+            # n and the spacing (in h) set the marker count together: blame the spacing if lowered
+            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h)
+            key = "domain.marker_spacing" if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else "domain.n"
+            value, grid = parts.get(key, (d.marker_spacing, 0.0))
+            parts[key] = (value, grid + matrices)
         if fiber_ok:
             key = "fiber.length" if f.length > 0 else "fiber.ds_over_h"
             ds = f.ds_over_h * d.h
@@ -355,8 +362,10 @@ class Scene:
         total = sum(b for _, b in parts.values())
         if total > SHARE * avail:
             name, (value, _) = max(parts.items(), key=lambda kv: kv[1][1])
+            why = (" (mostly the sphere's boundary matrices: lower domain.n or raise domain.marker_spacing)"
+                   if matrices > total / 2 else "")
             problems.append((name, value, f"the scene needs about {total / 1e9:.3g} GB, more than the "
-                             f"{SHARE * avail / 1e9:.3g} GB this machine has available"))
+                             f"{SHARE * avail / 1e9:.3g} GB this machine has available{why}"))
         return problems
 
 
