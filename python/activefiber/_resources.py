@@ -31,9 +31,8 @@ def available_memory() -> int | None:
 def boundary_matrix_bytes_at_least(radius: float, spacing_h: float, inset_h: float, h: float) -> float:
     """A lower bound on the bytes of a sphere's dense boundary matrices (at least ten float64
     matrices of markers² entries), counting markers as if each covered an area of 2 (spacing h)²,
-    more than the engine's. The engine allocates the markers before it checks its matrices
-    against the memory, and a spacing far too fine aborted the process there; a lower bound
-    refuses those requests and never one the engine would accept."""
+    more than the engine's: scene validation refuses with it, naming the field, before the
+    engine is called, and never refuses a scene the engine would accept."""
     spacing, r = spacing_h * h, radius - inset_h * h
     markers = 4.0 * math.pi * r * r / (2.0 * spacing * spacing) if spacing * spacing > 0 else math.inf
     return 80.0 * markers * markers

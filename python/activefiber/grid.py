@@ -12,7 +12,6 @@ import numpy as np
 
 from . import _engine
 from ._arrays import real_input
-from ._resources import boundary_matrix_bytes_at_least, require_memory
 
 NODE_KINDS = ("center", "face_x", "face_y", "face_z")
 
@@ -180,11 +179,9 @@ class SphereDomain:
         if not isinstance(grid, PeriodicGrid):
             raise ValueError(f"grid = {grid!r} is not allowed: expected an activefiber.grid.PeriodicGrid")
         self.grid = grid
-        radius, marker_spacing, inset = float(radius), float(marker_spacing), float(inset)
-        if marker_spacing > 0:  # the engine names a spacing out of range itself
-            require_memory(boundary_matrix_bytes_at_least(radius, marker_spacing, inset, grid.h),
-                           f"the boundary matrices at marker_spacing = {marker_spacing} (grid spacings)")
-        self._core = _engine.SphereDomain(grid._core, radius, marker_spacing, inset, str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))
+        # the engine checks every argument, and the matrices' memory from the marker count
+        # before it places a marker
+        self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))
 
     @property
     def markers(self) -> np.ndarray:

@@ -59,7 +59,7 @@ impl Markers {
         let area = 4.0 * std::f64::consts::PI * radius * radius;
         let count = (area / (SPACING_AREA * spacing * spacing)).round().max(4.0);
         if !(count < usize::MAX as f64 / 64.0) {
-            return Err(SphereError::Invalid { name: "marker_spacing", value: spacing.to_string(), allowed: format!("a spacing that gives a countable number of markers on radius {radius}") });
+            return Err(SphereError::Invalid { name: "marker_spacing", value: format!("{spacing:e}"), allowed: format!("a spacing that gives a countable number of markers on radius {radius}") });
         }
         Ok(count as usize)
     }
