@@ -14,6 +14,11 @@ build), on one thread.
 
 Usage: python benchmarks/work_precision.py [--n 32] [--t-end 2] [--threads 1]
 Writes results/work_precision.md and results/work_precision.png.
+
+Long runs: python benchmarks/work_precision.py --long RUN.h5 ... compares the paper's statistics
+(the observables of `activefiber reproduce`'s resolution ladder) of finished t = 100 runs grouped
+by fiber scheme and dt: per β, the mean over seeds and their range, and the difference from the
+explicit runs against the explicit seeds' spread. Writes results/work_precision_long.md.
 """
 
 from __future__ import annotations
@@ -69,8 +74,18 @@ def main():
     ap.add_argument("--n", type=int, default=32)
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--long", nargs="+", metavar="RUN", help="finished t = 100 run files to compare instead")
     args = ap.parse_args()
     import activefiber
+
+    if args.long:
+        notes = ("The paper's sphere scenes to t = 100, grouped by fiber scheme and dt; per β the mean over seeds "
+                 "(range in parentheses). Last column: each other group's mean minus the explicit one, against the "
+                 "explicit seeds' range. Observables as in docs/reproduction.md. Wall: per run, one thread each, two "
+                 "runs at a time with other work on the machine.")
+        write("work_precision_long", header("Long runs: the paper's statistics by fiber scheme and dt", notes) + "\n"
+              + long_runs(args.long))
+        return
 
     activefiber.set_num_threads(args.threads)
     ref = run(args.n, REFERENCE_C, "explicit", args.t_end)
@@ -104,6 +119,48 @@ def main():
     write("work_precision", header("Work against precision of the coupled step, both fiber schemes", notes) + "\n"
           + table(["scheme", "C = dt K/h²", "dt", "steps", "err X", "err Q", "err u", "wall (s)"], rows))
     figure(results, RESULTS / "work_precision.png")
+
+
+def long_runs(paths) -> str:
+    """Markdown table of the ladder observables per (scheme, dt) and β, against the explicit runs."""
+    from activefiber.output import open_run
+    from activefiber.reproduce import _metrics
+
+    metrics = _metrics()
+    groups: dict = {}
+    walls: dict = {}
+    for p in paths:
+        with open_run(p) as run:
+            key = (run.scene.time.fiber_scheme, float(run.scene.time.dt))
+            beta = float(run.scene.suspension.beta)
+            values = {m: f(run) for m, (_, f) in metrics.items()}
+            groups.setdefault(key, {}).setdefault(beta, []).append(values)
+            wall = np.nansum(run.diagnostic("seconds_per_step") * np.r_[0, np.diff(run.steps)])
+            walls.setdefault(key, []).append(wall)
+    explicit = [k for k in groups if k[0] == "explicit"]
+    ref = groups[explicit[0]] if explicit else {}
+    keys = sorted(groups, key=lambda k: (k[0] != "explicit", k[1]))
+    lines = ["| scheme, dt | wall per run (s) |", "|---|---:|"]
+    lines += [f"| {k[0]}, {k[1]:.4g} | {min(walls[k]):.0f}–{max(walls[k]):.0f} |" for k in keys]
+    lines += ["", "| observable | β | " + " | ".join(f"{k[0]}, dt {k[1]:.3g}" for k in keys) + " | difference / explicit seed spread |",
+              "|---|---:|" + "---:|" * (len(keys) + 1)]
+    for m in metrics:
+        for beta in sorted({b for g in groups.values() for b in g}):
+            cells, means = [], {}
+            for k in keys:
+                vals = [v[m] for v in groups[k].get(beta, [])]
+                if vals:
+                    means[k] = float(np.mean(vals))
+                    cells.append(f"{means[k]:.3f} ({min(vals):.3f}–{max(vals):.3f})" if len(vals) > 1 else f"{vals[0]:.3f}")
+                else:
+                    cells.append("-")
+            diff = "-"
+            if explicit and explicit[0] in means and beta in ref:
+                spread = float(np.ptp([v[m] for v in ref[beta]]))
+                others = [f"{means[k] - means[explicit[0]]:+.3f} / {spread:.3f}" for k in keys if k != explicit[0] and k in means]
+                diff = "; ".join(others) or "-"
+            lines.append(f"| {m} | {beta:g} | " + " | ".join(cells) + f" | {diff} |")
+    return "\n".join(lines) + "\n"
 
 
 def figure(results, path):
