@@ -117,6 +117,19 @@ def test_cache_is_reused_and_a_corrupt_file_is_rebuilt(tmp_path):
     assert fourth.info["stokes"]["from_cache"] is True
 
 
+def test_a_cache_folder_that_cannot_be_written_costs_the_cache_not_the_result(tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    grid = PeriodicGrid(16, 4.0)
+    f, _, _ = cases.rotating_flow(grid)
+    dom = SphereDomain(grid, marker_spacing=2.0, cache_dir=blocked)
+    u = dom.solve_stokes(f)[0]
+    fresh = SphereDomain(grid, marker_spacing=2.0, cache_dir=None).solve_stokes(f)[0]
+    assert np.array_equal(u, fresh)
+    note = dom.info["stokes"]["cache_note"]
+    assert note.startswith("not cached") and str(blocked) in note, note
+
+
 INTERRUPTED_FORMATION = """
 import signal, sys
 # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored

@@ -198,7 +198,8 @@ class SphereDomain:
         """``nb``, ``marker_spacing``, ``marker_radius``, ``stokes`` (``None`` until built) and
         ``helmholtz`` (by κ), each factor as ``dim``, ``condition`` (1-norm estimate),
         ``shift``, ``seconds`` (formation + factorization, or cache load), ``bytes``,
-        ``from_cache`` and ``cache_note`` (why a cache file was rejected)."""
+        ``from_cache`` and ``cache_note`` (why a cache file was rejected, or why the formed factor
+        could not be stored)."""
         return self._core.info()
 
     def prepare(self, kappas=()) -> None:

@@ -24,7 +24,8 @@ pub struct FactorInfo {
     pub seconds: f64,
     pub bytes: u64,
     pub from_cache: bool,
-    /// Why a cache file was not used, if one was found and rejected.
+    /// Why a cache file was not used (one found and rejected), or why the formed factor could
+    /// not be stored ("not cached: ...").
     pub cache_note: Option<String>,
 }
 
@@ -51,7 +52,11 @@ pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Marker
         return Err(SphereError::Interrupted);
     }
     if let Some((cache, key)) = &cache {
-        cache.store(key, &f)?;
+        // the factor is formed: a cache folder that cannot be written costs the next run the
+        // formation again, never this run its result
+        if let Err(e) = cache.store(key, &f) {
+            note = Some(format!("not cached: {e}"));
+        }
     }
     let dim = f.dim();
     let info = FactorInfo { dim, condition: f.condition, shift: f.shift, seconds: t0.elapsed().as_secs_f64(), bytes: (8 * dim * dim) as u64, from_cache: false, cache_note: note };
