@@ -428,3 +428,12 @@ def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path
     with open_run(path) as run:
         np.testing.assert_array_equal(run.steps, [0, 2, 4, 6])
     assert not (tmp_path / (path.name + ".creating")).exists()
+
+
+def test_a_run_whose_cache_folder_cannot_be_written_warns_and_runs(tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    with pytest.warns(UserWarning, match="factor: not cached"):
+        path = Simulation(tiny("quickstart", tmp_path, steps=2), cache_dir=blocked).run()
+    with open_run(path) as run:
+        assert run.frames == 2

@@ -310,7 +310,7 @@ class Simulation:
         try:
             self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure, r_h=self.r_h,
                                            cache_dir=str(self.cache_dir) if self.cache_dir else None)
-            for operator, info in self.stepper.info().items():
+            for operator, info in self.stepper.info.items():
                 if isinstance(info, dict) and info.get("cache_note"):
                     warnings.warn(f"sphere {operator} factor: {info['cache_note']}", stacklevel=2)
             if self.resume:
