@@ -259,7 +259,8 @@ class Simulation:
         elif kind == "midplane":
             fields = {"u_mid": (3, n, n)} | ({"Q_mid": (6, n, n)} if q0 is not None else {})
         diags = list(DIAGNOSTICS_ALWAYS) + (list(DIAGNOSTICS_FIBER) if fiber is not None else []) \
-            + (list(DIAGNOSTICS_SUSPENSION) if q0 is not None else [])
+            + (list(DIAGNOSTICS_SUSPENSION) if q0 is not None else []) \
+            + (["flow_iterations"] if q0 is not None and self.scene.suspension.sigma_b != 0 else [])
         state = {}
         if q0 is not None:
             state["q"] = (q0.shape, "f8")
@@ -310,7 +311,7 @@ class Simulation:
         try:
             self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure, r_h=self.r_h,
                                            cache_dir=str(self.cache_dir) if self.cache_dir else None)
-            for operator, info in self.stepper.info().items():
+            for operator, info in self.stepper.info.items():
                 if isinstance(info, dict) and info.get("cache_note"):
                     warnings.warn(f"sphere {operator} factor: {info['cache_note']}", stacklevel=2)
             if self.resume:

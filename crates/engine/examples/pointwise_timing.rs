@@ -11,11 +11,11 @@ fn main() {
     let adv: Vec<f64> = (0..6 * size).map(|i| (i as f64 * 0.23).sin()).collect();
     let sa: Vec<f64> = (0..6 * size).map(|i| (i as f64 * 0.19).cos()).collect();
     let mut h = vec![0.0; 6 * size];
-    let p = SuspensionParams { sigma_a: -1.0, d_t: 0.01, d_r: 0.001, beta: 0.0 };
-    q_rhs(&p, 0.01, &q, &g, &adv, &sa, None, &mut h);
+    let p = SuspensionParams { sigma_a: -1.0, d_t: 0.01, d_r: 0.001, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
+    q_rhs(&p, 0.01, &q, &g, &adv, &sa, None, None, &mut h);
     let t = Instant::now();
     for _ in 0..reps {
-        q_rhs(&p, 0.01, &q, &g, &adv, &sa, None, &mut h);
+        q_rhs(&p, 0.01, &q, &g, &adv, &sa, None, None, &mut h);
     }
     println!("q_rhs n = {n}: {:8.3} ms", 1e3 * t.elapsed().as_secs_f64() / reps as f64);
 }

@@ -63,9 +63,9 @@ pub struct BuiltFactor {
 }
 
 impl StepConfig {
-    /// Whether anything drives a flow: a fiber or an active suspension.
+    /// Whether anything drives a flow: a fiber or a suspension's stress.
     pub fn needs_flow(&self) -> bool {
-        self.fiber.is_some() || self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0)
+        self.fiber.is_some() || self.suspension.as_ref().is_some_and(|s| s.params.drives_flow())
     }
 
     /// Assemble the stepper. Long for a sphere scene whose factors are not cached (the dense
@@ -77,6 +77,9 @@ impl StepConfig {
         crate::stepper::check_dt(dt)?;
         if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.imposed_tangent.is_some()) {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
+        }
+        if matches!(domain, DomainConfig::Sphere { .. }) && suspension.as_ref().is_some_and(|s| s.params.sigma_b != 0.0 || s.params.zeta != 0.0) {
+            return Err(EngineError::Conflict(crate::stepper::SPHERE_MODEL));
         }
         let mut factors = Vec::new();
         let sphere = match &domain {

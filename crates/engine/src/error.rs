@@ -24,6 +24,9 @@ pub enum EngineError {
     /// fiber segment collapsed.
     #[error("the {field} field became non-finite or unbounded at step {step} (t = {time:.6}): the run blew up; lower time.dt or check the scene")]
     Blowup { step: u64, time: f64, field: &'static str },
+    /// The fixed point of the flow with the constraint stress did not converge.
+    #[error("the flow with the constraint stress (suspension.sigma_b) did not converge at step {step}: relative change {change:.3e} after {iterations} iterations (tolerance 1e-8); lower suspension.sigma_b or time.dt")]
+    NotConverged { step: u64, iterations: usize, change: f64 },
     /// An array handed to the engine has the wrong number of values.
     #[error("{name}: {got} values given, expected {expected} ({what})")]
     Length { name: &'static str, got: usize, expected: usize, what: &'static str },
@@ -39,7 +42,7 @@ impl EngineError {
     /// Whether this is a numerical failure of a valid scene (as opposed to invalid input).
     pub fn is_numerical(&self) -> bool {
         match self {
-            EngineError::Blowup { .. } => true,
+            EngineError::Blowup { .. } | EngineError::NotConverged { .. } => true,
             EngineError::Fiber(e) => e.is_numerical(),
             EngineError::Sphere(e) => matches!(e, SphereError::NotPositiveDefinite { .. }),
             _ => false,

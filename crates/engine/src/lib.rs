@@ -10,6 +10,7 @@
 
 mod assemble;
 mod bingham;
+mod constraint;
 mod domain;
 mod error;
 mod lagrangian;
@@ -19,6 +20,7 @@ mod stepper;
 mod timers;
 
 pub use assemble::{BuiltFactor, DomainConfig, FiberConfig, StepConfig, SuspensionConfig};
+pub use constraint::{FLOW_TOLERANCE, MAX_FLOW_ITERATIONS};
 pub use domain::{anchoring, Flow, QSolver, SphereData};
 pub use error::EngineError;
 pub use activefiber_fiber::FiberScheme;

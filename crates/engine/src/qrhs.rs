@@ -12,6 +12,18 @@ pub struct SuspensionParams {
     pub d_r: f64,
     /// Alignment strength β of the fiber on the suspension.
     pub beta: f64,
+    /// Particle constraint stress coefficient σ_b (0: the dilute model).
+    pub sigma_b: f64,
+    /// Steric (Maier–Saupe) alignment strength ζ (0: none).
+    pub zeta: f64,
+}
+
+impl SuspensionParams {
+    /// Whether the suspension's stress drives a flow: the active stress, or the steric stress
+    /// `−2 σ_b ζ W`.
+    pub fn drives_flow(&self) -> bool {
+        self.sigma_a != 0.0 || self.sigma_b * self.zeta != 0.0
+    }
 }
 
 /// Component index in the order of `SYM_COMPONENTS` of the symmetric pair `(i, j)`.
@@ -36,18 +48,18 @@ fn rows(f: &[f64], c: usize, size: usize, start: usize, len: usize) -> &[f64] {
 /// output components are formed; fixed, so results do not depend on the thread count.
 const CHUNK: usize = 1024;
 
-/// `H = Q + dt [ -u·∇Q + G·Q + Q·Gᵀ - 2 S:A + β (T·Q + Q·T) - 6 D_R (Q - I/3) ]` at every
+/// `H = Q + dt [ -u·∇Q + G·Q + Q·Gᵀ - 2 S:A + β (T·Q + Q·T) - 6 D_R (Q - I/3) + 4ζ W ]` at every
 /// centre, where `A = E + βT` was contracted with the closure beforehand (`sa = S:A`, one
 /// contraction per point instead of two, by linearity) and `T = ττ` is the tangent tensor
-/// (`None` without a fiber). All fields are structure-of-arrays over `size` points:
+/// (`None` without a fiber), `W = Q·Q − S:Q` the steric tensor (`None` when ζ = 0). All fields are structure-of-arrays over `size` points:
 /// `q`, `adv`, `sa`, `t`, `out` with 6 components (order of `SYM_COMPONENTS`), `g` with 9.
 ///
 /// Computed a chunk of points at a time, one output component at a time over contiguous rows
 /// (so the inner loops vectorize); the operations per point are in a fixed order.
-pub fn q_rhs(params: &SuspensionParams, dt: f64, q: &[f64], g: &[f64], adv: &[f64], sa: &[f64], t: Option<&[f64]>, out: &mut [f64]) {
+pub fn q_rhs(params: &SuspensionParams, dt: f64, q: &[f64], g: &[f64], adv: &[f64], sa: &[f64], t: Option<&[f64]>, w: Option<&[f64]>, out: &mut [f64]) {
     let size = q.len() / 6;
     assert!(g.len() == 9 * size && adv.len() == 6 * size && sa.len() == 6 * size && out.len() == 6 * size);
-    assert!(t.is_none_or(|t| t.len() == 6 * size));
+    assert!(t.is_none_or(|t| t.len() == 6 * size) && w.is_none_or(|w| w.len() == 6 * size));
     let out_ptr = OutPtr(out.as_mut_ptr());
     (0..size.div_ceil(CHUNK)).into_par_iter().for_each(|chunk| {
         let o = out_ptr;
@@ -81,6 +93,11 @@ pub fn q_rhs(params: &SuspensionParams, dt: f64, q: &[f64], g: &[f64], adv: &[f6
                     h[p] += params.beta * tq;
                 }
             }
+            if let Some(w) = w {
+                for (hp, wp) in h.iter_mut().zip(row(w, c)) {
+                    *hp += 4.0 * params.zeta * wp;
+                }
+            }
             for p in 0..len {
                 let v = h[p] + (-ac[p] - 2.0 * sc[p] - 6.0 * params.d_r * (qc[p] - iso));
                 h[p] = qc[p] + dt * v;
@@ -110,8 +127,8 @@ mod tests {
         let zeros6 = vec![0.0; 6 * size];
         let g = vec![0.0; 9 * size];
         let mut out = vec![0.0; 6 * size];
-        let p = SuspensionParams { sigma_a: -1.0, d_t: 0.0, d_r: 0.1, beta: 0.3 };
-        q_rhs(&p, 0.1, &q, &g, &zeros6, &zeros6, None, &mut out);
+        let p = SuspensionParams { sigma_a: -1.0, d_t: 0.0, d_r: 0.1, beta: 0.3, sigma_b: 0.0, zeta: 0.0 };
+        q_rhs(&p, 0.1, &q, &g, &zeros6, &zeros6, None, None, &mut out);
         assert_eq!(out, q);
     }
 
@@ -127,8 +144,8 @@ mod tests {
         let g = vec![0.0; 9 * size];
         let mut out = vec![0.0; 6 * size];
         let (dr, dt) = (0.2, 0.01);
-        let p = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r: dr, beta: 0.0 };
-        q_rhs(&p, dt, &q, &g, &zeros6, &zeros6, None, &mut out);
+        let p = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r: dr, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
+        q_rhs(&p, dt, &q, &g, &zeros6, &zeros6, None, None, &mut out);
         let expect = 0.5 - dt * 6.0 * dr * (0.5 - 1.0 / 3.0);
         assert!((out[0] - expect).abs() < 1e-15);
     }
@@ -141,9 +158,9 @@ mod tests {
         let sa = vec![0.01, 0.02, -0.03, 0.04, 0.05, -0.06];
         let g = vec![0.0; 9];
         let mut out = vec![0.0; 6];
-        let p = SuspensionParams { sigma_a: -1.0, d_t: 0.0, d_r: 0.0, beta: 0.0 };
+        let p = SuspensionParams { sigma_a: -1.0, d_t: 0.0, d_r: 0.0, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
         let dt = 0.5;
-        q_rhs(&p, dt, &q, &g, &adv, &sa, None, &mut out);
+        q_rhs(&p, dt, &q, &g, &adv, &sa, None, None, &mut out);
         for c in 0..6 {
             assert!((out[c] - (q[c] - dt * (adv[c] + 2.0 * sa[c]))).abs() < 1e-15, "component {c}: {}", out[c]);
         }
@@ -157,8 +174,8 @@ mod tests {
         g[1] = 1.0;
         let zeros6 = vec![0.0; 6];
         let mut out = vec![0.0; 6];
-        let p = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r: 0.0, beta: 0.0 };
-        q_rhs(&p, 1.0, &q, &g, &zeros6, &zeros6, None, &mut out);
+        let p = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r: 0.0, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
+        q_rhs(&p, 1.0, &q, &g, &zeros6, &zeros6, None, None, &mut out);
         // (GQ + QGᵀ): xx = 2 Q_yx = 0.1, xy = Q_yy = 0.3, yy = 0
         assert!((out[0] - (0.4 + 0.1)).abs() < 1e-15);
         assert!((out[1] - (0.05 + 0.3)).abs() < 1e-15);

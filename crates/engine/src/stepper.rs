@@ -13,7 +13,14 @@
 //! checkpoint needs them, so [`Stepper::carried_state`] hands them to the checkpoint and
 //! [`Stepper::set_state`] takes them back, and a resumed run is bitwise equal to an
 //! uninterrupted one. A stepper built from an initial Q forms them from Q directly.
+//!
+//! With the constraint stress (`σ_b ≠ 0`) the flow depends on u: step 2 is the fixed point of
+//! [`crate::constraint`], started from the previous step's u, and the force is formed from Q
+//! each step (no spectra are carried). With `ζ ≠ 0` the steric tensor `W` is formed from `Q^n`
+//! once per step, before the flow, for the stress and the Q right side. A scene with
+//! `σ_b = ζ = 0` runs none of this.
 
+use crate::constraint::{steric, ConstraintFlow};
 use crate::domain::{Flow, QSolver};
 use crate::lagrangian::{Fiber, Mover};
 use crate::{q_rhs, EngineError, Phase, PhaseTimers, SuspensionParams};
@@ -44,6 +51,12 @@ pub struct Suspension {
     /// `T` is held fixed ([`Suspension::impose_tangent`]) instead of formed from a fiber.
     t_imposed: bool,
     work: Vec<f64>,
+    /// The steric tensor `W = Q·Q − S:Q` of the current step (empty when ζ = 0).
+    w: Vec<f64>,
+    /// The active plus steric stress `σ_a Q − 2 σ_b ζ W` (empty unless σ_b ζ ≠ 0).
+    stress: Vec<f64>,
+    /// The constraint stress' fixed point (only when σ_b ≠ 0).
+    constraint: Option<ConstraintFlow>,
 }
 
 impl Suspension {
@@ -52,8 +65,19 @@ impl Suspension {
         if q.len() != 6 * size {
             return Err(EngineError::Length { name: "Q", got: q.len(), expected: 6 * size, what: "6 components of n³ centres" });
         }
+        for (name, value) in [("sigma_b", params.sigma_b), ("zeta", params.zeta)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(EngineError::Parameter { name, value: value.to_string(), allowed: "a finite number >= 0" });
+            }
+        }
+        if solver.inside().is_some() && (params.sigma_b != 0.0 || params.zeta != 0.0) {
+            return Err(EngineError::Conflict(SPHERE_MODEL));
+        }
         let z6 = || vec![0.0; 6 * size];
-        Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), t_imposed: false, work: vec![0.0; 3 * size] })
+        let w = if params.zeta != 0.0 { z6() } else { Vec::new() };
+        let stress = if params.sigma_b * params.zeta != 0.0 { z6() } else { Vec::new() };
+        let constraint = (params.sigma_b != 0.0).then(|| ConstraintFlow::new(grid, params.sigma_b));
+        Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), t_imposed: false, work: vec![0.0; 3 * size], w, stress, constraint })
     }
 
     /// Hold the tangent tensor fixed at the uniform `T = ττ` instead of forming it from a
@@ -73,6 +97,9 @@ impl Suspension {
     }
 }
 
+/// Why a sphere scene refuses the full model.
+pub(crate) const SPHERE_MODEL: &str = "suspension.sigma_b and suspension.zeta must be 0 in a sphere scene: the constraint stress and steric alignment are implemented in a periodic box only";
+
 /// One scene's time stepper, built from the components the scene uses.
 pub struct Stepper {
     grid: Grid,
@@ -90,13 +117,15 @@ pub struct Stepper {
     /// The flow solver holds the spectra of `σ_a ∇·Q` for the current Q (formed by the last
     /// periodic Q solve); anything else that changes Q clears this.
     active_force_formed: bool,
+    /// Stokes solves of the constraint stress' fixed point since the last take.
+    flow_iterations: u64,
 }
 
 impl Stepper {
     /// Compose a stepper. `flow` may be `None` only when nothing drives a flow.
     pub fn new(grid: Grid, dt: f64, suspension: Option<Suspension>, flow: Option<Flow>, fiber: Option<Fiber>, tracers: Option<Mover>) -> Result<Self, EngineError> {
         check_dt(dt)?;
-        let drives = fiber.is_some() || suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0);
+        let drives = fiber.is_some() || suspension.as_ref().is_some_and(|s| s.params.drives_flow());
         if drives && flow.is_none() {
             return Err(EngineError::Conflict("a scene with a fiber or an active suspension needs a flow solver"));
         }
@@ -104,7 +133,7 @@ impl Stepper {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
         let size = grid.size();
-        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false };
+        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false, flow_iterations: 0 };
         st.form_active_force()?;
         st.refresh()?;
         Ok(st)
@@ -119,10 +148,12 @@ impl Stepper {
         Ok(())
     }
 
-    /// A fiber segment collapsing is the fiber blowing up: report it as such, at `step`.
+    /// A fiber segment collapsing is the fiber blowing up: report it as such, at `step`; a flow
+    /// fixed point that did not converge is reported at `step`.
     fn at_step(&self, e: EngineError, step: u64) -> EngineError {
         match e {
             EngineError::Fiber(f) if f.is_numerical() => EngineError::Blowup { step, time: step as f64 * self.dt, field: "fiber" },
+            EngineError::NotConverged { iterations, change, .. } => EngineError::NotConverged { step, iterations, change },
             other => other,
         }
     }
@@ -166,14 +197,21 @@ impl Stepper {
     pub fn take_projected(&mut self) -> u64 {
         std::mem::take(&mut self.projected)
     }
+    /// Stokes solves of the constraint stress' fixed point since the last call, and reset;
+    /// `None` in a scene without the constraint stress (σ_b = 0).
+    pub fn take_flow_iterations(&mut self) -> Option<u64> {
+        let used = self.suspension.as_ref().is_some_and(|s| s.constraint.is_some());
+        let n = std::mem::take(&mut self.flow_iterations);
+        used.then_some(n)
+    }
     pub fn take_timings(&mut self) -> Vec<(&'static str, f64)> {
         self.timers.take()
     }
 
     /// Whether the step carries the active force spectra from one step to the next (a periodic
-    /// box with an active suspension).
+    /// box with an active suspension whose stress does not depend on u or on W, i.e. σ_b = 0).
     fn carries_active_force(&self) -> bool {
-        matches!(self.flow, Some(Flow::Periodic(_))) && self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0 && s.solver.inside().is_none())
+        matches!(self.flow, Some(Flow::Periodic(_))) && self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0 && s.params.sigma_b == 0.0 && s.solver.inside().is_none())
     }
 
     /// Length of [`Stepper::carried_state`]: 0 when the scene carries nothing.
@@ -261,8 +299,14 @@ impl Stepper {
     fn advance(&mut self) -> Result<(), EngineError> {
         let grid = self.grid;
         let dt = self.dt;
+        let carries = self.carries_active_force();
         let timers = &mut self.timers;
         let beta = self.suspension.as_ref().map_or(0.0, |s| s.params.beta);
+        // 0. The steric tensor of Q^n, for the stress and the Q step.
+        if let Some(s) = self.suspension.as_mut().filter(|s| s.params.zeta != 0.0) {
+            let Suspension { closure, q, a, w, .. } = s;
+            self.projected += timers.time(Phase::Closure, || steric(&**closure, q, a, w)) as u64;
+        }
         // 1-2. Forces and the flow.
         let formed = std::mem::take(&mut self.active_force_formed);
         if let Some(flow) = self.flow.as_mut() {
@@ -272,15 +316,20 @@ impl Stepper {
                         self.force.fill(0.0);
                     }
                 }
-                Some(s) if s.params.sigma_a != 0.0 => timers.time(Phase::Pointwise, || {
+                Some(s) if s.params.drives_flow() => timers.time(Phase::Pointwise, || {
                     let src: &[f64] = match s.solver.inside() {
                         Some(inside) => {
                             mask(&s.q, inside, &mut s.masked);
                             &s.masked
                         }
+                        None if !s.stress.is_empty() => {
+                            active_plus_steric(&s.q, &s.w, &s.params, &mut s.stress);
+                            &s.stress
+                        }
                         None => &s.q,
                     };
-                    active_force(&grid, src, s.params.sigma_a, &mut self.force);
+                    let sigma = if s.stress.is_empty() { s.params.sigma_a } else { 1.0 };
+                    active_force(&grid, src, sigma, &mut self.force);
                 }),
                 _ => self.force.fill(0.0),
             }
@@ -293,7 +342,15 @@ impl Stepper {
             }
             let phase = if matches!(flow, Flow::Sphere(_)) { Phase::Constrained } else { Phase::Transforms };
             let (force, u) = (&self.force, &mut self.u);
-            if formed {
+            let constraint = match self.suspension.as_mut() {
+                Some(Suspension { constraint: Some(c), closure, q, .. }) => Some((c, &**closure, q)),
+                _ => None,
+            };
+            if let Some((c, closure, q)) = constraint {
+                let fp = timers.time(phase, || c.solve(&grid, closure, q, flow, force, u))?;
+                self.flow_iterations += fp.iterations as u64;
+                self.projected += fp.projected as u64;
+            } else if formed {
                 let extra = self.fiber.is_some().then_some(force.as_slice());
                 timers.time(phase, || flow.solve_from_spectra(extra, u))?;
             } else {
@@ -319,12 +376,13 @@ impl Stepper {
             let projected = timers.time(Phase::Closure, || s.closure.contract(&mut s.q, &s.a, &mut s.sa));
             self.projected += projected as u64;
             timers.time(Phase::Pointwise, || {
-                q_rhs(&s.params, dt, &s.q, &s.grad_u, &s.adv, &s.sa, if with_t { Some(&s.t) } else { None }, &mut s.h);
+                let w = (s.params.zeta != 0.0).then_some(s.w.as_slice());
+                q_rhs(&s.params, dt, &s.q, &s.grad_u, &s.adv, &s.sa, if with_t { Some(&s.t) } else { None }, w, &mut s.h);
                 s.solver.prepare_rhs(&mut s.h);
             });
             let phase = if s.solver.inside().is_some() { Phase::Constrained } else { Phase::Transforms };
             let Suspension { solver, h, q, params, .. } = s;
-            let flow = self.flow.as_mut();
+            let flow = self.flow.as_mut().filter(|_| carries);
             self.active_force_formed = timers.time(phase, || solver.solve_forming_active_force(h, q, flow, params.sigma_a))?;
         }
         self.step += 1;
@@ -368,6 +426,12 @@ fn active_force(grid: &Grid, q: &[f64], sigma_a: f64, force: &mut [f64]) {
     force.par_iter_mut().for_each(|v| *v *= sigma_a);
 }
 
+/// `σ_a Q − 2 σ_b ζ W`, the stress whose divergence is formed once per step.
+fn active_plus_steric(q: &[f64], w: &[f64], p: &SuspensionParams, out: &mut [f64]) {
+    let c = -2.0 * p.sigma_b * p.zeta;
+    out.par_iter_mut().zip(q.par_iter().zip(w)).for_each(|(o, (qv, wv))| *o = p.sigma_a * qv + c * wv);
+}
+
 /// `χ Q`: Q inside the fluid region, zero outside.
 fn mask(q: &[f64], inside: &[bool], out: &mut [f64]) {
     let size = inside.len();
@@ -380,19 +444,10 @@ fn mask(q: &[f64], inside: &[bool], out: &mut [f64]) {
 
 /// `A = E + β T` with `E = (G + Gᵀ)/2` from the 9-component velocity gradient.
 fn strain_plus_alignment(g: &[f64], t: Option<(f64, &[f64])>, a: &mut [f64]) {
-    let size = g.len() / 9;
-    a.par_chunks_mut(size).enumerate().for_each(|(c, ac)| {
-        let (i, j) = SYM_COMPONENTS[c];
-        let (gij, gji) = (&g[(3 * i + j) * size..][..size], &g[(3 * j + i) * size..][..size]);
-        for p in 0..size {
-            ac[p] = 0.5 * (gij[p] + gji[p]);
-        }
-        if let Some((beta, t)) = t {
-            for (v, tv) in ac.iter_mut().zip(&t[c * size..(c + 1) * size]) {
-                *v += beta * tv;
-            }
-        }
-    });
+    crate::constraint::strain(g, a);
+    if let Some((beta, t)) = t {
+        a.par_iter_mut().zip(t).for_each(|(v, tv)| *v += beta * tv);
+    }
 }
 
 fn all_finite(v: &[f64]) -> bool {

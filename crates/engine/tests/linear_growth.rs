@@ -11,6 +11,11 @@
 //! Laplacian), and forward Euler with the implicit diffusion multiplies the mode per step by
 //! `(1 + dt a) / (1 + dt D_T k_h²)` with `a = -σ_a cos²(kh/2)/5 - 6 D_R`: the tests check the
 //! stepper against that exactly, and against the continuum rate within the stated errors.
+//!
+//! With the constraint stress `σ_b S:E` (docs/model.md §1.3) the isotropic part `2E/15` of
+//! `S:E` adds `σ_b/15` to the viscosity, on the grid `σ_b cos²(kh/2)/15` (the same centred
+//! differences), so `a = -σ_a c²/(5 (1 + σ_b c²/15)) - 6 D_R` with `c = cos(kh/2)`, and the
+//! threshold moves from `1/30` to `1/(30 (1 + σ_b/15))` (1/32 at σ_b = 1).
 
 mod common;
 
@@ -29,6 +34,11 @@ struct Rates {
 
 /// Measured growth rate of the cos(x) shear mode of Q_xy over `steps` steps.
 fn measured_rate(n: usize, sigma_a: f64, d_r: f64, d_t: f64, dt: f64, steps: u64) -> Rates {
+    measured_rate_with(n, sigma_a, 0.0, d_r, d_t, dt, steps)
+}
+
+/// [`measured_rate`] with the constraint stress `σ_b`.
+fn measured_rate_with(n: usize, sigma_a: f64, sigma_b: f64, d_r: f64, d_t: f64, dt: f64, steps: u64) -> Rates {
     let grid = Grid::new(n, 2.0 * std::f64::consts::PI).unwrap();
     let size = grid.size();
     let eps = 1e-6;
@@ -49,7 +59,7 @@ fn measured_rate(n: usize, sigma_a: f64, d_r: f64, d_t: f64, dt: f64, steps: u64
     }
     let amp = |q: &[f64]| q[size..2 * size].iter().zip(&basis).map(|(a, b)| a * b).sum::<f64>();
     let a0 = amp(&q);
-    let params = SuspensionParams { sigma_a, d_t, d_r, beta: 0.0 };
+    let params = SuspensionParams { sigma_a, d_t, d_r, beta: 0.0, sigma_b, zeta: 0.0 };
     let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: d_t * dt };
     let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
     let flow = Some(Flow::Periodic(StokesSolver::new(grid)));
@@ -58,9 +68,10 @@ fn measured_rate(n: usize, sigma_a: f64, d_r: f64, d_t: f64, dt: f64, steps: u64
     let measured = (amp(st.q().unwrap()) / a0).ln() / st.time();
     let h = grid.h();
     let k2 = 4.0 * (h / 2.0).sin().powi(2) / (h * h);
-    let a = -sigma_a / 5.0 * (h / 2.0).cos().powi(2) - 6.0 * d_r;
+    let c2 = (h / 2.0).cos().powi(2);
+    let a = -sigma_a / 5.0 * c2 / (1.0 + sigma_b * c2 / 15.0) - 6.0 * d_r;
     let discrete = ((1.0 + dt * a) / (1.0 + dt * d_t * k2)).ln() / dt;
-    Rates { measured, discrete, continuum: -sigma_a / 5.0 - 6.0 * d_r - d_t * k2 }
+    Rates { measured, discrete, continuum: -sigma_a / 5.0 / (1.0 + sigma_b / 15.0) - 6.0 * d_r - d_t * k2 }
 }
 
 #[test]
@@ -93,5 +104,33 @@ fn test_growth_rate_error_is_first_order_in_dt() {
     for w in errs.windows(2) {
         let order = (w[0] / w[1]).log2();
         assert!((0.9..1.1).contains(&order), "observed order {order} ({errs:?})");
+    }
+}
+
+#[test]
+fn test_constraint_stress_slows_the_growth_at_the_linear_rate() {
+    let dilute = measured_rate(16, -1.0, 1e-3, 5e-3, 0.02, 100).measured;
+    for sigma_b in [0.5, 1.0, 2.0] {
+        let r = measured_rate_with(16, -1.0, sigma_b, 1e-3, 5e-3, 0.02, 100);
+        assert!(r.measured > 0.0 && r.measured < dilute, "σ_b = {sigma_b}: {} vs dilute {dilute}", r.measured);
+        assert!((r.measured - r.discrete).abs() < 1e-6 * r.discrete, "σ_b = {sigma_b}: measured {} vs discrete {}", r.measured, r.discrete);
+        assert!((r.measured - r.continuum).abs() < 0.05 * r.continuum, "σ_b = {sigma_b}: measured {} vs continuum {}", r.measured, r.continuum);
+    }
+}
+
+#[test]
+fn test_constraint_stress_moves_the_isotropic_threshold() {
+    // D_R 3% either side of 1/32 (σ_b = 1); the upper one is below 1/30, where σ_b = 0 grows
+    let (below, above) = (0.97 / 32.0, 1.03 / 32.0);
+    assert!(measured_rate_with(32, -1.0, 1.0, below, 0.0, 0.05, 40).measured > 0.0);
+    assert!(measured_rate_with(32, -1.0, 1.0, above, 0.0, 0.05, 40).measured < 0.0);
+    assert!(measured_rate_with(32, -1.0, 0.0, above, 0.0, 0.05, 40).measured > 0.0);
+}
+
+#[test]
+fn test_contractile_suspension_with_constraint_stress_decays() {
+    for sigma_b in [0.5, 2.0] {
+        let r = measured_rate_with(16, 1.0, sigma_b, 1e-3, 5e-3, 0.02, 100);
+        assert!(r.measured < 0.0 && (r.measured - r.discrete).abs() < 1e-6 * r.discrete.abs(), "σ_b = {sigma_b}: {} vs {}", r.measured, r.discrete);
     }
 }

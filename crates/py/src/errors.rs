@@ -59,7 +59,7 @@ impl ToPyErr for EngineError {
             EngineError::Fiber(e) => e.kind(),
             EngineError::Sphere(e) => e.kind(),
             EngineError::Closure(e) => e.kind(),
-            EngineError::Blowup { .. } => Kind::Numerical,
+            EngineError::Blowup { .. } | EngineError::NotConverged { .. } => Kind::Numerical,
             EngineError::Length { .. } | EngineError::Parameter { .. } | EngineError::Conflict(_) => Kind::InvalidInput,
         }
     }

@@ -53,7 +53,7 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
         (None, _) => None,
         (Some(_), None) => return Err(PyValueError::new_err("closure: a suspension (q0 given) needs the Bingham closure")),
         (Some(q0), Some(c)) => Some(SuspensionConfig {
-            params: SuspensionParams { sigma_a: field(scene, "suspension", "sigma_a")?, d_t: field(scene, "suspension", "D_T")?, d_r: field(scene, "suspension", "D_R")?, beta: field(scene, "suspension", "beta")? },
+            params: SuspensionParams { sigma_a: field(scene, "suspension", "sigma_a")?, d_t: field(scene, "suspension", "D_T")?, d_r: field(scene, "suspension", "D_R")?, beta: field(scene, "suspension", "beta")?, sigma_b: field(scene, "suspension", "sigma_b")?, zeta: field(scene, "suspension", "zeta")? },
             closure: Box::new(c.get().core.clone()),
             q0,
             imposed_tangent,
@@ -182,7 +182,8 @@ impl PyStepper {
     }
 
     /// Per-frame diagnostics: fiber energy parts and stretch of the current state, max |u| of
-    /// the last step, closure projections and seconds per phase since the last call (reset).
+    /// the last step, closure projections, the constraint stress' Stokes solves (`flow_iterations`,
+    /// only with σ_b ≠ 0) and seconds per phase since the last call (reset).
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let mut st = self.inner.lock().unwrap();
         st.refresh().map_err(crate::errors::to_pyerr)?;
@@ -200,6 +201,9 @@ impl PyStepper {
         }
         d.set_item("max_u", st.velocity().iter().fold(0.0f64, |a, b| a.max(b.abs())))?;
         d.set_item("closure_projections", st.take_projected())?;
+        if let Some(n) = st.take_flow_iterations() {
+            d.set_item("flow_iterations", n)?;
+        }
         let t = PyDict::new(py);
         for (name, secs) in st.take_timings() {
             t.set_item(name, secs)?;

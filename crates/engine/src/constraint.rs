@@ -1,0 +1,115 @@
+//! The particle stresses of the full Doi-type model (docs/model.md §1.3, §2.5): the constraint
+//! stress `σ_b S_B(Q):E` and the steric (Maier–Saupe) tensor `W = Q·Q − S_B(Q):Q` that enters
+//! both the Q equation (`4ζ W`) and the stress (`−2 σ_b ζ W`).
+//!
+//! The constraint stress depends on the velocity being solved for, so the flow is a fixed point
+//! `u = L⁻¹[f + ∇·(σ_b S_B(Q):E(u))]` with `L` the Stokes operator. Its isotropic part
+//! `S_iso:E = 2E/15` is a viscosity `σ_b/15`; the iteration is relaxed by `ω = 1/(1 + σ_b/15)`
+//! so that this part does not slow it down (at `Q = I/3` the plain iteration contracts by
+//! `σ_b/15` per solve, the relaxed one by `σ_b sin²(kh/2)/(15 + σ_b)`), and stops at a relative
+//! change `|u_m − u_{m−1}| / |u_m| ≤ 1e-8` in at most 10 solves, as the authors' bulk solver.
+
+use crate::domain::Flow;
+use crate::{Closure, EngineError};
+use activefiber_grid::{operators, Grid, SYM_COMPONENTS};
+use rayon::prelude::*;
+
+/// Relative change of u at which the fixed point is converged.
+pub const FLOW_TOLERANCE: f64 = 1e-8;
+/// Most Stokes solves of one step's fixed point.
+pub const MAX_FLOW_ITERATIONS: usize = 10;
+
+/// `W = Q·Q − S_B(Q):Q` at every centre (6-component structure of arrays). `a` is a work
+/// buffer for the copy of Q the closure contracts with (it may project `q`, and then the
+/// contraction is repeated with the projected Q). Returns the points projected.
+pub fn steric(closure: &dyn Closure, q: &mut [f64], a: &mut [f64], w: &mut [f64]) -> usize {
+    a.copy_from_slice(q);
+    let projected = closure.contract(q, a, w);
+    if projected > 0 {
+        a.copy_from_slice(q);
+        closure.contract(q, a, w);
+    }
+    let size = q.len() / 6;
+    let q: &[f64] = q;
+    w.par_chunks_mut(size).enumerate().for_each(|(c, wc)| {
+        let (i, j) = SYM_COMPONENTS[c];
+        let qik: [&[f64]; 3] = std::array::from_fn(|k| &q[sym(i, k) * size..][..size]);
+        let qkj: [&[f64]; 3] = std::array::from_fn(|k| &q[sym(k, j) * size..][..size]);
+        for p in 0..size {
+            wc[p] = qik[0][p] * qkj[0][p] + qik[1][p] * qkj[1][p] + qik[2][p] * qkj[2][p] - wc[p];
+        }
+    });
+    projected
+}
+
+fn sym(i: usize, j: usize) -> usize {
+    let (a, b) = if i <= j { (i, j) } else { (j, i) };
+    SYM_COMPONENTS.iter().position(|&p| p == (a, b)).expect("a symmetric pair")
+}
+
+/// The fixed point's work buffers (allocated only in a scene with `σ_b ≠ 0`).
+pub struct ConstraintFlow {
+    sigma_b: f64,
+    grad_u: Vec<f64>,
+    e: Vec<f64>,
+    se: Vec<f64>,
+    rhs: Vec<f64>,
+    next: Vec<f64>,
+}
+
+/// What one step's fixed point did.
+pub struct FixedPoint {
+    pub iterations: usize,
+    pub projected: usize,
+}
+
+impl ConstraintFlow {
+    pub fn new(grid: &Grid, sigma_b: f64) -> Self {
+        let size = grid.size();
+        ConstraintFlow { sigma_b, grad_u: vec![0.0; 9 * size], e: vec![0.0; 6 * size], se: vec![0.0; 6 * size], rhs: vec![0.0; 3 * size], next: vec![0.0; 3 * size] }
+    }
+
+    /// Solve `−Δu + ∇p = f + ∇·(σ_b S_B(Q):E(u))` starting from the `u` given (the previous
+    /// step's). Fails with [`EngineError::NotConverged`] (at step 0: the caller names the step).
+    pub fn solve(&mut self, grid: &Grid, closure: &dyn Closure, q: &mut [f64], flow: &mut Flow, f: &[f64], u: &mut [f64]) -> Result<FixedPoint, EngineError> {
+        let omega = 1.0 / (1.0 + self.sigma_b / 15.0);
+        let mut projected = 0;
+        let mut change = f64::INFINITY;
+        for m in 1..=MAX_FLOW_ITERATIONS {
+            operators::velocity_gradient(grid, u, &mut self.grad_u);
+            strain(&self.grad_u, &mut self.e);
+            projected += closure.contract(q, &self.e, &mut self.se);
+            operators::tensor_divergence(grid, &self.se, &mut self.rhs);
+            let sigma_b = self.sigma_b;
+            self.rhs.par_iter_mut().zip(f).for_each(|(r, fv)| *r = fv + sigma_b * *r);
+            flow.solve(&self.rhs, &mut self.next)?;
+            let (diff, norm) = self
+                .next
+                .par_iter_mut()
+                .zip(u.par_iter())
+                .map(|(n, &uo)| {
+                    *n = omega * *n + (1.0 - omega) * uo;
+                    ((*n - uo) * (*n - uo), *n * *n)
+                })
+                .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+            u.copy_from_slice(&self.next);
+            change = if norm > 0.0 { (diff / norm).sqrt() } else { 0.0 };
+            if change <= FLOW_TOLERANCE {
+                return Ok(FixedPoint { iterations: m, projected });
+            }
+        }
+        Err(EngineError::NotConverged { step: 0, iterations: MAX_FLOW_ITERATIONS, change })
+    }
+}
+
+/// `E = (G + Gᵀ)/2` from the 9-component velocity gradient.
+pub(crate) fn strain(g: &[f64], e: &mut [f64]) {
+    let size = g.len() / 9;
+    e.par_chunks_mut(size).enumerate().for_each(|(c, ec)| {
+        let (i, j) = SYM_COMPONENTS[c];
+        let (gij, gji) = (&g[(3 * i + j) * size..][..size], &g[(3 * j + i) * size..][..size]);
+        for p in 0..size {
+            ec[p] = 0.5 * (gij[p] + gji[p]);
+        }
+    });
+}
