@@ -25,7 +25,7 @@ pub enum EngineError {
     #[error("the {field} field became non-finite or unbounded at step {step} (t = {time:.6}): the run blew up; lower time.dt or check the scene")]
     Blowup { step: u64, time: f64, field: &'static str },
     /// The fixed point of the flow with the constraint stress did not converge.
-    #[error("the flow with the constraint stress (suspension.sigma_b) did not converge at step {step}: relative change {change:.3e} after {iterations} iterations (tolerance 1e-8); lower suspension.sigma_b or time.dt")]
+    #[error("the flow with the constraint stress (suspension.sigma_b) did not converge at step {step}: relative change {change:.3e} after {iterations} iterations (tolerance 1e-8): the constraint stress is too strong for this Q; lower suspension.sigma_b")]
     NotConverged { step: u64, iterations: usize, change: f64 },
     /// An array handed to the engine has the wrong number of values.
     #[error("{name}: {got} values given, expected {expected} ({what})")]

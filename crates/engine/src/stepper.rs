@@ -214,20 +214,29 @@ impl Stepper {
         matches!(self.flow, Some(Flow::Periodic(_))) && self.suspension.as_ref().is_some_and(|s| s.params.sigma_a != 0.0 && s.params.sigma_b == 0.0 && s.solver.inside().is_none())
     }
 
+    /// Whether the next step starts the constraint stress' fixed point from the last u (so u
+    /// is state).
+    fn carries_velocity(&self) -> bool {
+        self.flow.is_some() && self.suspension.as_ref().is_some_and(|s| s.constraint.is_some())
+    }
+
     /// Length of [`Stepper::carried_state`]: 0 when the scene carries nothing.
     pub fn carried_len(&self) -> usize {
         match (&self.flow, self.carries_active_force()) {
             (Some(Flow::Periodic(s)), true) => 2 * s.force_spectra().iter().map(Vec::len).sum::<usize>(),
+            _ if self.carries_velocity() => self.u.len(),
             _ => 0,
         }
     }
 
     /// The state the next step needs besides Q, the fiber and the tracers: the active force
-    /// spectra, as `(re, im)` pairs of the three components in turn. Empty when the scene
-    /// carries nothing.
+    /// spectra, as `(re, im)` pairs of the three components in turn, or with the constraint
+    /// stress the last face velocity (the fixed point's start). Empty when the scene carries
+    /// nothing.
     pub fn carried_state(&self) -> Vec<f64> {
         match (&self.flow, self.carries_active_force()) {
             (Some(Flow::Periodic(s)), true) => s.force_spectra().iter().flat_map(|c| c.iter().flat_map(|z| [z.re, z.im])).collect(),
+            _ if self.carries_velocity() => self.u.clone(),
             _ => Vec::new(),
         }
     }
@@ -270,8 +279,9 @@ impl Stepper {
         let expected = self.carried_len();
         match carried {
             Some(c) if c.len() != expected => {
-                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the active force spectra of this scene" });
+                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the carried state of this scene (active force spectra or velocity)" });
             }
+            Some(c) if expected > 0 && self.carries_velocity() => self.u.copy_from_slice(c),
             Some(c) if expected > 0 => {
                 let Some(Flow::Periodic(stokes)) = self.flow.as_mut() else { unreachable!("carried_len > 0 only with a periodic flow") };
                 let mut values = c.chunks_exact(2);
