@@ -45,7 +45,7 @@ fn config(grid: Grid, sigma_a: f64, with_fiber: bool, tracers: Option<Vec<f64>>)
         dt: 0.002,
         kernel: kernel("bkp6").unwrap(),
         domain: DomainConfig::Periodic,
-        suspension: Some(SuspensionConfig { params: SuspensionParams { sigma_a, d_t: 5e-3, d_r: 1e-3, beta: 0.3 }, closure: Box::new(IsotropicClosure), q0: perturbed_q(&grid, 0.05), imposed_tangent: None }),
+        suspension: Some(SuspensionConfig { params: SuspensionParams { sigma_a, d_t: 5e-3, d_r: 1e-3, beta: 0.3, sigma_b: 0.0, zeta: 0.0 }, closure: Box::new(IsotropicClosure), q0: perturbed_q(&grid, 0.05), imposed_tangent: None }),
         fiber: with_fiber.then(|| FiberConfig { params: FiberParams { e: 1e-3, k: 1.0, beta: 0.0, ds }, points: helix(ds, 30), tangent_field: TangentField::Vector, r_h: 1.4685 * grid.h(), scheme: FiberScheme::Explicit }),
         tracers,
     }
@@ -95,4 +95,49 @@ fn an_imposed_tangent_with_a_fiber_is_refused_before_anything_is_built() {
     assert!(matches!(bad_dt.build(), Err(EngineError::Parameter { name: "dt", .. })));
     let short_q = StepConfig { suspension: Some(SuspensionConfig { q0: vec![0.0; 7], ..config(grid, -1.0, false, None).suspension.unwrap() }), ..config(grid, -1.0, false, None) };
     assert!(matches!(short_q.build(), Err(EngineError::Length { name: "Q", got: 7, .. })));
+}
+
+/// [`config`] with the constraint stress and steric alignment.
+fn full_model(grid: Grid, with_fiber: bool) -> StepConfig {
+    let mut cfg = config(grid, -1.0, with_fiber, None);
+    let p = &mut cfg.suspension.as_mut().unwrap().params;
+    (p.sigma_b, p.zeta) = (0.5, 0.5);
+    cfg
+}
+
+#[test]
+fn a_run_with_the_constraint_stress_carries_its_velocity_and_resumes_bitwise() {
+    let grid = Grid::new(N, 2.0).unwrap();
+    let (mut full, _) = full_model(grid, true).build().unwrap();
+    full.run(6).unwrap();
+    let (mut first, _) = full_model(grid, true).build().unwrap();
+    first.run(3).unwrap();
+    let carried = first.carried_state();
+    assert_eq!(carried, first.velocity(), "the fixed point's start: the last face velocity");
+    let (mut resumed, _) = full_model(grid, true).build().unwrap();
+    resumed.set_state(3, first.time(), first.q(), first.fiber_points(), None, Some(&carried)).unwrap();
+    resumed.run(3).unwrap();
+    assert_eq!(resumed.q().unwrap(), full.q().unwrap());
+    assert_eq!(resumed.fiber_points(), full.fiber_points());
+    // the iterations are counted, and a default scene reports none
+    assert!(full.take_flow_iterations().is_some_and(|n| (6..=60).contains(&n)));
+    let (mut dilute, _) = config(grid, -1.0, true, None).build().unwrap();
+    dilute.run(1).unwrap();
+    assert_eq!(dilute.take_flow_iterations(), None);
+}
+
+#[test]
+fn the_full_model_in_a_sphere_is_refused_before_anything_is_built() {
+    let grid = Grid::new(N, 2.4).unwrap();
+    for (sigma_b, zeta) in [(0.5, 0.0), (0.0, 0.5)] {
+        let mut cfg = full_model(grid, false);
+        let p = &mut cfg.suspension.as_mut().unwrap().params;
+        (p.sigma_b, p.zeta) = (sigma_b, zeta);
+        cfg.domain = DomainConfig::Sphere { options: activefiber_sphere::DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: 0.0, tikhonov: 0.0, cache_dir: None }, nu: 0.1 };
+        match cfg.build() {
+            Err(EngineError::Conflict(msg)) => assert!(msg.contains("suspension.sigma_b and suspension.zeta")),
+            Err(e) => panic!("wrong error: {e}"),
+            Ok(_) => panic!("σ_b = {sigma_b}, ζ = {zeta} accepted in a sphere"),
+        }
+    }
 }
