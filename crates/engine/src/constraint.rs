@@ -10,6 +10,7 @@
 //! change `|u_m − u_{m−1}| / |u_m| ≤ 1e-8` in at most 10 solves, as the authors' bulk solver.
 
 use crate::domain::Flow;
+use crate::qrhs::sym_index;
 use crate::{Closure, EngineError};
 use activefiber_grid::{operators, Grid, SYM_COMPONENTS};
 use rayon::prelude::*;
@@ -33,18 +34,13 @@ pub fn steric(closure: &dyn Closure, q: &mut [f64], a: &mut [f64], w: &mut [f64]
     let q: &[f64] = q;
     w.par_chunks_mut(size).enumerate().for_each(|(c, wc)| {
         let (i, j) = SYM_COMPONENTS[c];
-        let qik: [&[f64]; 3] = std::array::from_fn(|k| &q[sym(i, k) * size..][..size]);
-        let qkj: [&[f64]; 3] = std::array::from_fn(|k| &q[sym(k, j) * size..][..size]);
+        let qik: [&[f64]; 3] = std::array::from_fn(|k| &q[sym_index(i, k) * size..][..size]);
+        let qkj: [&[f64]; 3] = std::array::from_fn(|k| &q[sym_index(k, j) * size..][..size]);
         for p in 0..size {
             wc[p] = qik[0][p] * qkj[0][p] + qik[1][p] * qkj[1][p] + qik[2][p] * qkj[2][p] - wc[p];
         }
     });
     projected
-}
-
-fn sym(i: usize, j: usize) -> usize {
-    let (a, b) = if i <= j { (i, j) } else { (j, i) };
-    SYM_COMPONENTS.iter().position(|&p| p == (a, b)).expect("a symmetric pair")
 }
 
 /// The fixed point's work buffers (allocated only in a scene with `σ_b ≠ 0`).

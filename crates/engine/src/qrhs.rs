@@ -27,7 +27,7 @@ impl SuspensionParams {
 }
 
 /// Component index in the order of `SYM_COMPONENTS` of the symmetric pair `(i, j)`.
-const fn sym_index(i: usize, j: usize) -> usize {
+pub(crate) const fn sym_index(i: usize, j: usize) -> usize {
     let (a, b) = if i <= j { (i, j) } else { (j, i) };
     match (a, b) {
         (0, 0) => 0,
