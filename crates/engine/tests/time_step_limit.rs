@@ -202,8 +202,8 @@ fn a_fiber_far_outside_every_scale_of_the_scene_is_reported_as_a_blow_up() {
 
 /// The implicit scheme (docs/fiber.md, "Time schemes") on the scenes that blow up explicitly at
 /// 3× (dense coil, stretching) and 8× (arc, bending) the limit: at 10× and 30× every step
-/// completes and the stretch relaxes. Measured: the coil relaxes from 0.0174 to below 0.004 at
-/// both ds; the run is stable at 100× as well.
+/// completes and the stretch relaxes. Measured: the coil's stretch falls from 0.0174 to 0.0028
+/// (10×) and 0.0047 (30×) at ds = h/2, from 0.0094 to 0.0026 and 0.0018 at ds = h.
 #[test]
 fn implicit_scheme_is_stable_at_ten_and_thirty_times_the_explicit_limit() {
     for fraction in [10.0, 30.0] {
