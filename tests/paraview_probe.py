@@ -48,6 +48,9 @@ def main(path, reader, targets):
             info["values"] = {a: [float(vtk_to_numpy(cells.GetArray(a))[p]) for p in picks] for a in info["arrays"]}
         else:
             info["xyz"] = vtk_to_numpy(data.GetPoints().GetData()).tolist()
+            # each cell's point ids, in order (a polyline per fiber)
+            info["cell_points"] = [[data.GetCell(c).GetPointId(k) for k in range(data.GetCell(c).GetNumberOfPoints())]
+                                   for c in range(data.GetNumberOfCells())]
         # the XDMF3 reader numbers its blocks instead of naming them: name them by what they are
         kind = {"vtkStructuredGrid": "fields"}.get(info["type"])
         if kind is None and data.GetNumberOfCells():

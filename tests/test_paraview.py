@@ -71,3 +71,23 @@ def test_both_readers_show_every_array_in_place_with_times_fiber_and_tracers(tmp
             np.testing.assert_allclose(grid["values"][f"u_{name}"], want, rtol=0, atol=1e-15)
         np.testing.assert_allclose(seen["blocks"]["fiber"]["xyz"], run.fiber[-1], atol=1e-12)
         np.testing.assert_allclose(seen["blocks"]["tracers"]["xyz"], run.tracers[-1], atol=1e-12)
+        # one polyline through all fiber points, in order
+        assert seen["blocks"]["fiber"]["cell_points"] == [list(range(run.fiber.shape[1]))]
+
+
+@pytest.mark.parametrize("reader", ["legacy", "xdmf3"])
+def test_several_fibers_show_as_one_polyline_each(tmp_path, reader):
+    d = Scene.builtin("quickstart").to_dict()
+    d["domain"].update(n=16, length=4.0)
+    d["time"].update(steps=2, t_end=0.0)
+    d["fiber"].update(relax_steps=10, count=3, lengths=[0.5, 1.0, 0.75])
+    d["output"].update(path=str(tmp_path / "fibers.h5"), every=1, checkpoint_every=2, fields="none")
+    path = Simulation(Scene.from_dict(d), cache_dir=tmp_path / "cache").run()
+    with open_run(path) as run:
+        o = run.fiber_offsets
+        # ds = h/2 = 0.125: 4, 8 and 6 segments
+        assert list(np.diff(o)) == [5, 9, 7]
+        seen = probe(path, reader, [[0.0, 0.0, 0.0]])
+        fiber = seen["blocks"]["fiber"]
+        assert fiber["cell_points"] == [list(range(a, b)) for a, b in zip(o[:-1], o[1:])]
+        np.testing.assert_allclose(fiber["xyz"], run.fiber[-1], atol=1e-12)

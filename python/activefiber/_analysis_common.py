@@ -27,3 +27,28 @@ def _tangents(x: np.ndarray, name: str):
         raise ValueError(f"{name} has coincident consecutive points {k} and {k + 1}; "
                          "segments must have positive length")
     return seg / length[:, None], length, 0.5 * (x[1:] + x[:-1])
+
+
+def _offsets(offsets, n: int) -> np.ndarray:
+    """Checked fiber offsets ``[0, o_1, ..., n]`` (``None``: one fiber of all ``n`` points)."""
+    if offsets is None:
+        return np.array([0, n])
+    o = np.asarray(offsets)
+    if o.ndim != 1 or len(o) < 2 or o.dtype.kind not in "iu" or o[0] != 0 or o[-1] != n or (np.diff(o) < 2).any():
+        raise ValueError(f"offsets = {offsets!r}; expected increasing integers [0, ..., {n}] "
+                         "(fiber c at points offsets[c] .. offsets[c + 1], at least 2 points each)")
+    return o
+
+
+def split_fibers(X, offsets=None) -> list[np.ndarray]:
+    """The points of each fiber of ``X`` (N, 3), fiber ``c`` at ``offsets[c] .. offsets[c + 1]``
+    (a run file's ``Run.fiber_offsets``; ``None``: ``X`` is one fiber)."""
+    x = np.asarray(X)
+    o = _offsets(offsets, len(x))
+    return [x[a:b] for a, b in zip(o[:-1], o[1:])]
+
+
+def _segments(x: np.ndarray, name: str, offsets=None):
+    """:func:`_tangents` of the segments within each fiber (none joins two fibers), concatenated."""
+    parts = [_tangents(f, name) for f in split_fibers(x, offsets)]
+    return tuple(np.concatenate(p) for p in zip(*parts))

@@ -9,10 +9,10 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view as windows
 
-from ._analysis_common import _points, _tangents
+from ._analysis_common import _points, _tangents, split_fibers
 
 
-def persistence_length(X, window: int = 5) -> np.ndarray:
+def persistence_length(X, window: int = 5, offsets=None) -> np.ndarray:
     """Effective persistence length fitted in each window of ``window`` consecutive points.
 
     The ``window - 1`` segments of a window have unit tangents ``τ̂_k``; for each lag
@@ -33,10 +33,15 @@ def persistence_length(X, window: int = 5) -> np.ndarray:
         Fiber points in order, ``N >= window``.
     window : int
         Consecutive points per fit, at least 3 (the paper uses 5).
+    offsets : array_like of int, optional
+        Several fibers in ``X``, fiber ``c`` at points ``offsets[c] .. offsets[c + 1]``: windows
+        lie within one fiber, and the values of all fibers are returned one fiber after the
+        other (fiber ``c``'s are the ``offsets[c + 1] - offsets[c] - window + 1`` values starting
+        at ``offsets[c] - c (window - 1)``).
 
     Returns
     -------
-    ell_p : ndarray, shape (N - window + 1,)
+    ell_p : ndarray, shape (N - window + 1,) for one fiber
         One value per window position (window ``p`` covers points ``p .. p + window - 1``); their
         mean is the fiber's ``ℓ_p``.
     """
@@ -44,6 +49,8 @@ def persistence_length(X, window: int = 5) -> np.ndarray:
     w = int(window)
     if w != window or w < 3:
         raise ValueError(f"window = {window!r}; expected an integer >= 3")
+    if offsets is not None:
+        return np.concatenate([persistence_length(f, w) for f in split_fibers(x, offsets)])
     if len(x) < w:
         raise ValueError(f"X has {len(x)} points; at least window = {w} are needed")
     tau, length, _ = _tangents(x, "X")
@@ -68,14 +75,21 @@ def persistence_length(X, window: int = 5) -> np.ndarray:
 
 
 def persistence_length_series(frames: Iterable, window: int = 5,
-                              statistic: str = "mean") -> np.ndarray:
+                              statistic: str = "mean", offsets=None, per_fiber: bool = False) -> np.ndarray:
     """The fiber's ``ℓ_p`` in each frame, shape (T,): the ``statistic`` over window positions of
     ``persistence_length``. ``"mean"`` (the paper's; infinite if any window is straight),
     ``"median"``, or ``"harmonic"`` (``1/mean(1/ℓ_p)``, finite unless the whole fiber is straight).
+
+    Several fibers (``offsets`` as in ``persistence_length``): the statistic pools the windows of
+    all fibers, shape (T,), or with ``per_fiber=True`` is taken over each fiber's own windows,
+    shape (T, C).
     """
     reduce = {"mean": np.mean, "median": np.median,
               "harmonic": lambda a: 1.0 / np.mean(1.0 / a)}
     if statistic not in reduce:
         raise ValueError(f"statistic = {statistic!r}; expected 'mean', 'median' or 'harmonic'")
     with np.errstate(divide="ignore"):
-        return np.array([reduce[statistic](persistence_length(x, window)) for x in frames])
+        if per_fiber:
+            return np.array([[reduce[statistic](persistence_length(f, window)) for f in split_fibers(_points(x, "frame"), offsets)]
+                             for x in frames])
+        return np.array([reduce[statistic](persistence_length(x, window, offsets)) for x in frames])

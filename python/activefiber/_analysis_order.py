@@ -9,7 +9,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._analysis_common import _points, _tangents
+from ._analysis_common import _points, _segments
 from .tensors import SYM_INDEX, SYM_NAMES, from_sym6
 
 # Default ball radius of the fiber nematic tensor: one tenth of the sphere diameter (R = 1).
@@ -26,7 +26,7 @@ def _order_from_second_moment(m: np.ndarray):
     return 0.5 * (3.0 * lam[..., -1] - 1.0), director
 
 
-def fiber_nematic(X, centers, radius: float = DEFAULT_NEMATIC_RADIUS) -> dict:
+def fiber_nematic(X, centers, radius: float = DEFAULT_NEMATIC_RADIUS, offsets=None) -> dict:
     """Fiber nematic tensor ``Q_f = <τ̂τ̂ - I/3>`` over balls, with its order and director.
 
     The average over the ball of radius ``radius`` about each centre is over the fiber's segments
@@ -45,6 +45,9 @@ def fiber_nematic(X, centers, radius: float = DEFAULT_NEMATIC_RADIUS) -> dict:
         Ball centres.
     radius : float
         Ball radius (default 0.2: one tenth of the diameter of the unit sphere).
+    offsets : array_like of int, optional
+        Several fibers in ``X``, fiber ``c`` at points ``offsets[c] .. offsets[c + 1]``: the
+        average is over the segments of all fibers (none joins two fibers).
 
     Returns
     -------
@@ -63,7 +66,7 @@ def fiber_nematic(X, centers, radius: float = DEFAULT_NEMATIC_RADIUS) -> dict:
         raise ValueError("centers has non-finite entries; all coordinates must be finite")
     if not radius > 0:
         raise ValueError(f"radius = {radius!r}; expected a positive length")
-    tau, length, mid = _tangents(x, "X")
+    tau, length, mid = _segments(x, "X", offsets)
     flat = c.reshape(-1, 3)
     k = len(flat)
     pairs = cKDTree(flat).sparse_distance_matrix(cKDTree(mid), float(radius),
@@ -130,17 +133,18 @@ def suspension_order(Q, layout: str = "full", axis: int = 0) -> np.ndarray:
 
 
 def fiber_nematic_series(frames: Iterable, centers=None,
-                         radius: float = DEFAULT_NEMATIC_RADIUS) -> dict:
+                         radius: float = DEFAULT_NEMATIC_RADIUS, offsets=None) -> dict:
     """``fiber_nematic`` for each frame, stacked, with the mean order ``"s_f_mean"`` (T,) over
     the non-empty balls. ``centers=None`` uses each frame's own segment midpoints (a local order
-    averaged along the fiber); otherwise fixed centres of shape (..., 3)."""
+    averaged along the fibers); otherwise fixed centres of shape (..., 3). ``offsets``: several
+    fibers, as in ``fiber_nematic``."""
     keys = ("Q_f", "s_f", "director", "count", "length")
     out = {k: [] for k in keys}
     means = []
     for x in frames:
         x = _points(x, "frame", min_points=2)
-        c = 0.5 * (x[1:] + x[:-1]) if centers is None else centers
-        res = fiber_nematic(x, c, radius)
+        c = _segments(x, "frame", offsets)[2] if centers is None else centers
+        res = fiber_nematic(x, c, radius, offsets)
         for k in keys:
             out[k].append(res[k])
         full = res["count"] > 0

@@ -247,6 +247,7 @@ def layout_of(f: h5py.File) -> dict:
         "coords": {name: _strings_or_values(f[name]) for name in scales},
         "dims": {n: tuple(f[n].dims[a].keys()[0] for a in range(1, f[n].ndim)) for n in names
                  if all(f[n].dims[a].keys() for a in range(1, f[n].ndim))},
+        "static": {"fiber_offsets": f["fiber_offsets"][...]} if "fiber_offsets" in f else {},
     }
 
 
@@ -282,7 +283,8 @@ def _write_sidecar(out: Path, scene_toml: str, times, layout: dict) -> None:
         scene = Scene.from_toml(scene_toml)
     except SceneError:
         return
-    write_xdmf(out, scene, times, layout["fiber"], layout["tracers"], nodes=bool(layout["geometry"]))
+    write_xdmf(out, scene, times, layout["fiber"], layout["tracers"], nodes=bool(layout["geometry"]),
+               fiber_offsets=layout["static"].get("fiber_offsets"))
 
 
 def recover(path, out, overwrite: bool = False) -> Survey:

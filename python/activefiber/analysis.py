@@ -8,6 +8,11 @@ Functions on arrays only (NumPy/SciPy; the Rust engine is not imported):
   its scalar order ``s_f`` and director;
 - ``suspension_order(Q)``: the suspension's scalar order ``s = (3 λ_max(Q) - 1)/2``;
 - ``persistence_length(X, window)``: the effective persistence length fitted in windows;
+- ``split_fibers(X, offsets)``: the points of each fiber of a scene with several.
+
+The fiber functions take ``offsets`` (a run file's ``Run.fiber_offsets``) for several fibers:
+segments and windows then lie within one fiber. ``displacement_correlation`` needs none: it
+pairs every point with every other, of the same fiber or not.
 - cross-section helpers (``cell_centers``, ``cross_section``, ``section_points``, ``disk_mask``,
   ``near_plane``) and time-series helpers taking a sequence of frames (``*_series``,
   ``displacement_correlation_lags``).
@@ -29,7 +34,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from . import _pairs
-from ._analysis_common import _points, _tangents  # noqa: F401
+from ._analysis_common import _points, _tangents, split_fibers  # noqa: F401
 from ._analysis_conformation import persistence_length, persistence_length_series  # noqa: F401
 from ._analysis_order import (  # noqa: F401
     DEFAULT_NEMATIC_RADIUS,

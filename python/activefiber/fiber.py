@@ -237,6 +237,35 @@ def random_conformation(M: int, ds: float, radius: float = 1.0, seed: int = 0) -
     return _engine.fiber_random_walk(int(M) + 1, float(ds), float(radius), int(seed) % 2**64)
 
 
+def random_conformations(segments, ds: float, radius: float = 1.0, seed: int = 0):
+    """Several fibers' random walks, ``segments[c]`` steps of length ``ds`` each, inside the
+    sphere of ``radius``, one after the other in one array.
+
+    One fiber is :func:`random_conformation` (from the centre). Several start at points drawn
+    uniformly in the ball of half the radius (so that they begin apart, as chromosome
+    territories do), each walk with its own seed drawn from ``seed``. Not yet relaxed: pass the
+    offsets to :func:`relax`, whose excluded volume then also keeps the fibers from crossing.
+
+    Returns
+    -------
+    X : ndarray, shape (N, 3)
+        ``N = Σ (segments[c] + 1)`` points.
+    offsets : ndarray of int64, shape (C + 1,)
+        Fiber ``c`` is ``X[offsets[c]:offsets[c + 1]]``.
+    """
+    segments = list(segments)
+    if not segments or any(int(m) != m or m < 2 for m in segments):
+        raise ValueError(f"segments = {segments!r} is not allowed; expected a non-empty list of integers >= 2")
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed = {seed!r} is not allowed; expected an integer >= 0")
+    from ._resources import require_memory
+
+    total = sum(int(m) + 1 for m in segments)
+    require_memory(24.0 * total, f"random walks of {total} points")
+    x, offsets = _engine.fiber_random_walks([int(m) + 1 for m in segments], float(ds), float(radius), int(seed) % 2**64)
+    return x, np.asarray(offsets, dtype=np.int64)
+
+
 @dataclass
 class RelaxInfo:
     """What :func:`relax` did.
@@ -262,7 +291,7 @@ def relax_defaults(params, radius: float = 1.0) -> dict:
     return _engine.fiber_relax_defaults(p.E, p.K, p.beta, p.ds, float(radius))
 
 
-def relax(X, params, radius: float = 1.0, Q_mid=None, **options):
+def relax(X, params, radius: float = 1.0, Q_mid=None, offsets=None, **options):
     """Relax a conformation by ``∂X/∂t = F - ∂(ℰ_ev + ℰ_wall)/∂X`` inside the sphere.
 
     ``ℰ_ev = ε Σ_{i≠j, |i-j|≥2} φ(|X_i - X_j|)`` with ``φ`` the force-shifted cut-off ``1/r²``
@@ -280,6 +309,11 @@ def relax(X, params, radius: float = 1.0, Q_mid=None, **options):
         Sphere radius (centred at the origin).
     Q_mid : array_like, shape (M, 3, 3) or (M, 6), optional
         Alignment tensor at the midpoints (usually ``None`` for the initial conformation).
+    offsets : array_like of int, optional
+        Several fibers in ``X`` (fiber ``c`` at points ``offsets[c] .. offsets[c + 1]``, as
+        :func:`random_conformations` returns): each fiber's own energy, and the excluded volume
+        between all points that are not neighbours along one fiber, so that fibers do not cross
+        either. ``Q_mid`` then holds the segments of all fibers (``N - C`` rows).
     **options
         ``ev_strength``, ``cutoff``, ``dt``, ``max_steps``, ``force_tol`` overriding
         :func:`relax_defaults`.
@@ -296,10 +330,12 @@ def relax(X, params, radius: float = 1.0, Q_mid=None, **options):
     if unknown:
         raise ValueError(f"relax: options {sorted(unknown)} are not allowed; expected {sorted(set(opts) - {'radius'})}")
     opts.update({k: v for k, v in options.items() if v is not None})
+    offsets = None if offsets is None else [int(o) for o in offsets]
+    segments = X.shape[0] - (1 if offsets is None else len(offsets) - 1)
     Xr, rep = _engine.fiber_relax(
-        X, _q_mid(Q_mid, X.shape[0] - 1), p.E, p.K, p.beta, p.ds, float(opts["radius"]),
+        X, _q_mid(Q_mid, segments), p.E, p.K, p.beta, p.ds, float(opts["radius"]),
         float(opts["ev_strength"]), float(opts["cutoff"]), float(opts["dt"]),
-        int(opts["max_steps"]), float(opts["force_tol"]),
+        int(opts["max_steps"]), float(opts["force_tol"]), offsets,
     )
     return Xr, RelaxInfo(options=opts, **rep)
 
@@ -310,9 +346,12 @@ def initial_conformation(M: int, params, radius: float = 1.0, seed: int = 0, **o
     return relax(random_conformation(M, p.ds, radius, seed), p, radius, **options)
 
 
-def min_nonneighbour_distance(X, cutoff: float):
-    """Smallest distance between points ``|i - j| >= 2`` closer than ``cutoff``, else ``None``."""
-    return _engine.fiber_min_nonneighbour_distance(_points(X), float(cutoff))
+def min_nonneighbour_distance(X, cutoff: float, offsets=None):
+    """Smallest distance between points closer than ``cutoff`` that are not neighbours along one
+    fiber (``|i - j| >= 2`` within a fiber; any two points of different fibers, with ``offsets``
+    as in :func:`relax`), else ``None``."""
+    offsets = None if offsets is None else [int(o) for o in offsets]
+    return _engine.fiber_min_nonneighbour_distance(_points(X), float(cutoff), offsets)
 
 
 def fiber_length(phi: float, r_h: float, radius: float = 1.0) -> float:

@@ -72,12 +72,19 @@ def _circle(ax, radius: float) -> None:
 # ------------------------------------------------------------------------------- conformation
 
 
-def _draw_conformation(ax, X, radius: float, title: str) -> None:
+def _draw_conformation(ax, X, radius: float, title: str, offsets=None) -> None:
+    """One fiber coloured by arclength; several (``offsets``) each in its own colour."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    seg = np.stack([X[:-1], X[1:]], axis=1)
-    lines = Line3DCollection(seg, cmap="viridis", linewidths=0.8)
-    lines.set_array(np.linspace(0.0, 1.0, len(seg)))
+    o = [0, len(X)] if offsets is None else list(offsets)
+    seg = np.concatenate([np.stack([X[a:b - 1], X[a + 1:b]], axis=1) for a, b in zip(o[:-1], o[1:])])
+    if len(o) == 2:
+        lines = Line3DCollection(seg, cmap="viridis", linewidths=0.8)
+        lines.set_array(np.linspace(0.0, 1.0, len(seg)))
+    else:
+        lines = Line3DCollection(seg, cmap="tab10", linewidths=0.8)
+        lines.set_array(np.repeat(np.arange(len(o) - 1) % 10, np.diff(o) - 1).astype(float))
+        lines.set_clim(0, 9)
     ax.add_collection3d(lines)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
     ax.plot_wireframe(radius * np.cos(u) * np.sin(v), radius * np.sin(u) * np.sin(v),
@@ -89,8 +96,9 @@ def _draw_conformation(ax, X, radius: float, title: str) -> None:
     ax.set_title(title, fontsize=9)
 
 
-def conformation_image(X, radius: float = 1.0, title: str = "", size: int = 480) -> np.ndarray:
-    """One movie frame: the fiber ``X`` (N, 3) in 3-D inside the sphere, coloured by arclength.
+def conformation_image(X, radius: float = 1.0, title: str = "", size: int = 480, offsets=None) -> np.ndarray:
+    """One movie frame: the fiber ``X`` (N, 3) in 3-D inside the sphere, coloured by arclength
+    (several fibers, ``offsets`` as ``Run.fiber_offsets``: one colour each).
 
     Returns
     -------
@@ -99,7 +107,7 @@ def conformation_image(X, radius: float = 1.0, title: str = "", size: int = 480)
     """
     fig = _figure(size / DPI, size / DPI)
     ax = fig.add_axes((0, 0, 1, 0.95), projection="3d")
-    _draw_conformation(ax, np.asarray(X, float), radius, title)
+    _draw_conformation(ax, np.asarray(X, float), radius, title, offsets)
     fig.canvas.draw()
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
@@ -110,9 +118,9 @@ def conformation(run, outdir: Path, report: Report) -> None:
     fig = _figure(3.0 * len(idx), 3.2)
     for k, i in enumerate(idx):
         ax = fig.add_axes((k / len(idx), 0.0, 1.0 / len(idx), 0.88), projection="3d")
-        _draw_conformation(ax, x[i], runs.sphere_radius(run), f"t = {run.times[i]:.3g}")
+        _draw_conformation(ax, x[i], runs.sphere_radius(run), f"t = {run.times[i]:.3g}", run.fiber_offsets)
     fig.suptitle(f"conformation, {_label(run)}", fontsize=10)
-    _save(fig, {"frames": np.array(idx), "t": run.times[idx], "X": x[idx]}, outdir,
+    _save(fig, {"frames": np.array(idx), "t": run.times[idx], "X": x[idx], "offsets": run.fiber_offsets}, outdir,
           f"{run.path.stem}_conformation", report)
 
 
@@ -192,15 +200,20 @@ def order_section(run, kind: str, outdir: Path, report: Report) -> None:
 
 def _series(items, key: str, ylabel: str, title: str, outdir: Path, name: str, report: Report,
             log: bool = False) -> None:
-    """One curve per (run, series dict) in ``items``, sorted by β."""
+    """One curve per (run, series dict) in ``items``, sorted by β; a run with several fibers
+    adds a thin curve per fiber (``<key>_per_fiber``) in its colour."""
     items = sorted(items, key=lambda it: runs.beta(it[0]))
     fig = _figure(5.5, 3.8)
     ax = fig.add_subplot(1, 1, 1)
     numbers = {"beta": np.array([runs.beta(r) for r, _ in items]),
                "runs": np.array([r.path.stem for r, _ in items])}
     for k, (run, res) in enumerate(items):
-        ax.plot(res["t"], res[key], label=_label(run))
+        (line,) = ax.plot(res["t"], res[key], label=_label(run))
         numbers[f"t_{k}"], numbers[f"{key}_{k}"] = res["t"], res[key]
+        per_fiber = res.get(f"{key}_per_fiber")
+        if per_fiber is not None and per_fiber.shape[1] > 1:
+            ax.plot(res["t"], per_fiber, color=line.get_color(), lw=0.5, alpha=0.6)
+            numbers[f"{key}_per_fiber_{k}"] = per_fiber
     if log:
         ax.set_yscale("log")
     ax.set_xlabel("t")
@@ -344,12 +357,12 @@ def write_movie(path, out=None, fps: int = 15, size: int = 480, progress: bool =
         x = run.fiber
         if x is None or len(x) == 0:
             raise ValueError(f"{path}: the run has no fiber frames to draw")
-        radius, times, beta = runs.sphere_radius(run), run.times, runs.beta(run)
+        radius, times, beta, offsets = runs.sphere_radius(run), run.times, runs.beta(run), run.fiber_offsets
         writer = imageio_ffmpeg.write_frames(str(out), (size, size), fps=fps, macro_block_size=16)
         writer.send(None)
         try:
             for i in range(len(x)):
-                img = conformation_image(x[i], radius, f"β = {beta:g}, t = {times[i]:.3g}", size)
+                img = conformation_image(x[i], radius, f"β = {beta:g}, t = {times[i]:.3g}", size, offsets)
                 writer.send(np.ascontiguousarray(img).tobytes())
                 if progress:
                     _progress(i + 1, len(x), stream)

@@ -7,7 +7,9 @@ Layout (format version 2, documented in ``docs/output.md``)::
     /x, /y, /z, /component, /sym, /point, /tracer
                            coordinates of the other dimensions (HDF5 dimension scales)
     /frames/step (F,)      step index of each frame; written last in a frame (fill value -1)
-    /fiber/X (F, M+1, 3)   when the scene has a fiber
+    /fiber/X (F, N, 3)     when the scene has fibers: all their points, one fiber after the other
+    /fiber_offsets (C+1,)  fiber c is points fiber_offsets[c] .. fiber_offsets[c+1] of /fiber/X
+                           (absent in files written before several fibers: one fiber)
     /tracers/X (F, T, 3)   when the scene has tracers
     /fields/<name>         (F, ...) full fields or mid-plane (z = 0) cross sections
     /diagnostics/<name>    (F,) per-frame diagnostics
@@ -260,6 +262,8 @@ class RunWriter:
             self._series(f"fields/{name}", tuple(shape), "f4" if lay.get("single_precision_fields") else "f8")
         for name, coords in lay.get("geometry", {}).items():
             f.create_dataset(f"geometry/{name}", data=coords)
+        for name, values in lay.get("static", {}).items():
+            f.create_dataset(name, data=values)
         for name in lay.get("diagnostics", []):
             self._series(f"diagnostics/{name}", ())
         for name in lay.get("timings", []):
@@ -418,6 +422,16 @@ class Run:
         return self._read("fiber/X")
 
     @property
+    def fiber_offsets(self):
+        """Where each fiber starts in :attr:`fiber`'s points, ``[0, …, N]`` (int64, C + 1
+        values; one fiber in files without ``/fiber_offsets``), or None without a fiber."""
+        if "fiber/X" not in self.f:
+            return None
+        if "fiber_offsets" in self.f:
+            return self.f["fiber_offsets"][...]
+        return np.array([0, self.f["fiber/X"].shape[1]], dtype=np.int64)
+
+    @property
     def tracers(self):
         return self._read("tracers/X")
 
@@ -437,8 +451,8 @@ class Run:
         """The run as an ``xarray.Dataset`` on its coordinates (needs ``pip install
         "activefiber[xarray]"``).
 
-        Variables: ``step``; ``fiber`` (time, point, component) and ``tracers`` (time, tracer,
-        component) when present; the stored fields ``Q``/``u`` (time, sym or component, x, y, z)
+        Variables: ``step``; ``fiber`` (time, point, component), with the coordinate ``fiber_id``
+        (point) numbering the fibers, and ``tracers`` (time, tracer, component) when present; the stored fields ``Q``/``u`` (time, sym or component, x, y, z)
         or ``Q_mid``/``u_mid`` (time, sym or component, x, y) unless ``fields=False``; every
         diagnostic under its name and every timing as ``seconds_<phase>``. Coordinates: ``time``,
         cell-centre ``x``, ``y``, ``z`` [R], ``component`` ("x", "y", "z"), ``sym`` ("xx" …
@@ -456,6 +470,8 @@ class Run:
         data = {"step": (("time",), self.steps)}
         if self.fiber is not None:
             data["fiber"] = (("time", "point", "component"), self.fiber)
+            offsets = self.fiber_offsets
+            coords["fiber_id"] = ("point", np.repeat(np.arange(len(offsets) - 1), np.diff(offsets)))
         if self.tracers is not None:
             data["tracers"] = (("time", "tracer", "component"), self.tracers)
         if fields:
@@ -470,7 +486,7 @@ class Run:
         used = {dim for dims, _ in data.values() for dim in dims}
         attrs = {"scene": self.f.attrs["scene"], "code_version": self.code_version,
                  "format_version": self.format_version}
-        return xr.Dataset(data, coords={k: v for k, v in coords.items() if k in used}, attrs=attrs)
+        return xr.Dataset(data, coords={k: v for k, v in coords.items() if k in used or isinstance(v, tuple)}, attrs=attrs)
 
     def close(self):
         self.f.close()

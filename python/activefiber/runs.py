@@ -16,6 +16,9 @@ drawn from exactly these numbers.
 - ``persistence_length(run)``: the fiber's ``ℓ_p(t)``;
 - ``fiber_extent(run)``: the fiber's mean distance from the centre and radius of gyration.
 
+A run with several fibers (``Run.fiber_offsets``) gets each statistic over all fibers, and
+``ℓ_p`` and the extent also per fiber (``*_per_fiber``, shape (F, C)); ``C(r)`` pairs all points.
+
 Pure Python: the engine is not imported.
 """
 
@@ -127,7 +130,7 @@ def fiber_order(run, radius: float = an.DEFAULT_NEMATIC_RADIUS,
     """
     x = _frames(run, "fiber")
     centers = lattice_centers(sphere_radius(run), spacing)
-    res = an.fiber_nematic_series(x, centers, radius)
+    res = an.fiber_nematic_series(x, centers, radius, offsets=run.fiber_offsets)
     return {"t": np.asarray(run.times), "s_f": res["s_f_mean"], "centers": centers,
             "occupied": (res["count"] > 0).sum(axis=1)}
 
@@ -146,7 +149,7 @@ def fiber_order_section(run, frame: int = -1, n: int = 24, axis: int = 2, offset
     x = _frames(run, "fiber")[frame]
     rad = sphere_radius(run)
     u, v, pts = an.section_points(n, rad, axis, offset)
-    res = an.fiber_nematic(x, pts, radius)
+    res = an.fiber_nematic(x, pts, radius, offsets=run.fiber_offsets)
     outside = ~an.disk_mask(u, v, rad, offset)
     s, d = res["s_f"].copy(), res["director"].copy()
     s[outside], d[outside] = np.nan, np.nan
@@ -228,18 +231,29 @@ def persistence_length(run, window: int = 5, statistic: str = "mean") -> dict:
 
     Returns
     -------
-    dict with ``t`` (F,) and ``ell_p`` (F,).
+    dict with ``t`` (F,), ``ell_p`` (F,) over the windows of all fibers and ``ell_p_per_fiber``
+    (F, C) over each fiber's own.
     """
+    x, offsets = _frames(run, "fiber"), run.fiber_offsets
     return {"t": np.asarray(run.times),
-            "ell_p": an.persistence_length_series(_frames(run, "fiber"), window, statistic)}
+            "ell_p": an.persistence_length_series(x, window, statistic, offsets=offsets),
+            "ell_p_per_fiber": an.persistence_length_series(x, window, statistic, offsets=offsets, per_fiber=True)}
 
 
 def fiber_extent(run) -> dict:
     """How far the fiber spreads: ``mean_radius`` (F,) the mean distance ``|X_i|`` of its points
     from the sphere's centre, and ``gyration`` (F,) its radius of gyration
     ``sqrt(mean |X_i - mean X|²)``, with ``t`` (F,). A fiber condensing toward the centre shows
-    both decreasing."""
+    both decreasing. With several fibers both are over all points, and ``mean_radius_per_fiber``
+    and ``gyration_per_fiber`` (F, C) are each fiber's own."""
     x = _frames(run, "fiber")
-    centred = x - x.mean(axis=1, keepdims=True)
-    return {"t": np.asarray(run.times), "mean_radius": np.linalg.norm(x, axis=2).mean(axis=1),
-            "gyration": np.sqrt(np.einsum("fij,fij->f", centred, centred) / x.shape[1])}
+    o = run.fiber_offsets
+    radius = np.linalg.norm(x, axis=2)
+
+    def gyration(p):
+        centred = p - p.mean(axis=1, keepdims=True)
+        return np.sqrt(np.einsum("fij,fij->f", centred, centred) / p.shape[1])
+
+    return {"t": np.asarray(run.times), "mean_radius": radius.mean(axis=1), "gyration": gyration(x),
+            "mean_radius_per_fiber": np.stack([radius[:, a:b].mean(axis=1) for a, b in zip(o[:-1], o[1:])], axis=1),
+            "gyration_per_fiber": np.stack([gyration(x[:, a:b]) for a, b in zip(o[:-1], o[1:])], axis=1)}

@@ -26,6 +26,8 @@ from .errors import SceneError
 #: The most steps a run may take (t_end / dt): beyond it the step count is no longer exact in the
 #: run file's float64 times, and no run on one machine gets there.
 MAX_STEPS = 10**9
+#: The most fibers a scene may hold (each is relaxed and its statistics analysed separately).
+MAX_FIBERS = 10_000
 
 
 @functools.lru_cache(maxsize=None)
@@ -110,11 +112,14 @@ class Suspension:
 
 @dataclass
 class Fiber:
-    """The elastic fiber.
+    """The elastic fibers.
 
     enabled      false for a scene without a fiber (no spreading is done at all)
-    phi          volume fraction pi r_h^2 L / (4 pi R^3 / 3), in (0, 1); sets L unless length > 0
-    length       fiber length L [R]; 0 means "from phi"
+    count        number of fibers, integer in [1, 10000]
+    phi          volume fraction of all fibers, pi r_h^2 L_total / (4 pi R^3 / 3), in (0, 1);
+                 shared equally among the fibers unless length > 0 or lengths is given
+    length       length of each fiber [R]; 0 means "from phi"
+    lengths      each fiber's length [R] as a list of count numbers > 0; empty means "from length or phi"
     E            bending modulus, >= 0
     K            stretching modulus, >= 0
     ds_over_h    point spacing ds in units of h, in (0, 2]
@@ -123,8 +128,11 @@ class Fiber:
     """
 
     enabled: bool = _spec(True, "true or false")
+    count: int = _spec(1, "integer in [1, 10000]", lambda v: 1 <= v <= MAX_FIBERS)
     phi: float = _spec(0.15, "in (0, 1)", lambda v: 0 < v < 1)
     length: float = _spec(0.0, ">= 0 (0: from phi)", _nonneg)
+    lengths: tuple = _spec((), "a list of fiber.count lengths [R], each > 0 (empty: from length or phi)",
+                           lambda v: all(x > 0 for x in v))
     E: float = _spec(1e-4, ">= 0", _nonneg)
     K: float = _spec(10.0, ">= 0", _nonneg)
     ds_over_h: float = _spec(0.5, "in (0, 2]", lambda v: 0 < v <= 2)
@@ -195,10 +203,13 @@ def _type_ok(value, typ) -> bool:
         return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if typ is str:
         return isinstance(value, str)
+    if typ is tuple:
+        return isinstance(value, (list, tuple)) and all(_type_ok(v, float) for v in value)
     return True
 
 
-_TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a finite number", str: "a string"}
+_TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a finite number", str: "a string",
+               tuple: "a list of finite numbers"}
 
 
 @dataclass
@@ -244,7 +255,7 @@ class Scene:
                 if not _type_ok(value, typ):
                     problems.append((fname, value, f"must be {_TYPE_NAMES[typ]} ({f.metadata['doc']})"))
                     continue
-                kwargs[key] = float(value) if typ is float else value
+                kwargs[key] = float(value) if typ is float else tuple(map(float, value)) if typ is tuple else value
             sections[sname] = scls(**kwargs)
         scene = cls(name=scene_name, **sections)
         problems += scene._range_problems(skip={p[0] for p in problems if p[0]})
@@ -306,23 +317,37 @@ class Scene:
         return self.domain.radius if self.domain.kind == "sphere" else 0.4 * self.domain.length
 
     def fiber_points(self) -> int:
-        """Number of fiber points ``M + 1`` (0 without a fiber), from the length or from φ with
-        the kernel's hydrodynamic radius."""
+        """Number of points of all fibers (0 without a fiber)."""
+        return sum(self.fiber_point_counts())
+
+    def fiber_point_counts(self) -> list[int]:
+        """Each fiber's number of points ``M_c + 1`` (``M_c = round(L_c / ds)``, at least 2),
+        from :meth:`fiber_lengths`; empty without a fiber."""
         if not self.fiber.enabled:
-            return 0
+            return []
         from .fiber import n_segments
 
-        return n_segments(self.fiber_length(), self.fiber.ds_over_h * self.domain.h) + 1
+        ds = self.fiber.ds_over_h * self.domain.h
+        return [n_segments(length, ds) + 1 for length in self.fiber_lengths()]
 
-    def fiber_length(self) -> float:
-        """The fiber's length: ``fiber.length``, or from φ (``L = φ (4π R³/3) / (π r_h²)``)."""
+    def fiber_lengths(self) -> list[float]:
+        """Each fiber's length: ``fiber.lengths``, else ``fiber.length`` for every fiber, else
+        the length from φ (``L = φ (4π R³/3) / (π r_h²)``, r_h the kernel's hydrodynamic
+        radius) shared equally among ``fiber.count`` fibers."""
         f = self.fiber
+        if f.lengths:
+            return list(f.lengths)
         if f.length > 0:
-            return f.length
+            return [f.length] * f.count
         r_h = _radius_over_h(self.domain.kernel) * self.domain.h
         radius = self.walk_radius()
         area = r_h * r_h  # products: inf or 0, not OverflowError, for absurd grids
-        return f.phi * (4.0 / 3.0) * radius * radius * radius / area if area > 0 else math.inf
+        total = f.phi * (4.0 / 3.0) * radius * radius * radius / area if area > 0 else math.inf
+        return [total / f.count] * f.count
+
+    def fiber_length(self) -> float:
+        """The length of all fibers together."""
+        return sum(self.fiber_lengths())
 
     def _size_problems(self, valid) -> list:
         """A fiber that cannot fit, a walk step too long for its ball, and a scene larger than
@@ -330,7 +355,8 @@ class Scene:
         problems = []
         d, f = self.domain, self.fiber
         radius = self.walk_radius()
-        fiber_ok = f.enabled and valid("fiber.ds_over_h", "fiber.length", "fiber.phi", "domain.radius", "domain.kernel")
+        fiber_ok = f.enabled and valid("fiber.ds_over_h", "fiber.length", "fiber.lengths", "fiber.count", "fiber.phi",
+                                       "domain.radius", "domain.kernel")
         if fiber_ok:
             ds = f.ds_over_h * d.h
             if not radius > 4 * ds:
@@ -339,10 +365,12 @@ class Scene:
             r_h = _radius_over_h(d.kernel) * d.h
             volume = 4.0 / 3.0 * math.pi * radius * radius * radius
             fraction = math.pi * r_h * r_h * self.fiber_length() / volume if volume > 0 else math.inf
-            if f.length > 0 and not fraction < 1:
-                problems.append(("fiber.length", f.length, f"fills {fraction:.3g} times the volume of radius {radius:g} "
+            given = "fiber.lengths" if f.lengths else "fiber.length" if f.length > 0 else None
+            if given and not fraction < 1:
+                value = list(f.lengths) if f.lengths else f.length
+                problems.append((given, value, f"{'together fill' if f.lengths or f.count > 1 else 'fills'} {fraction:.3g} times the volume of radius {radius:g} "
                                  f"(cross-section π r_h², r_h = {r_h:.4g}); allowed: below "
-                                 f"{volume / (math.pi * r_h * r_h):.4g} (volume fraction < 1)"))
+                                 f"{volume / (math.pi * r_h * r_h):.4g} in all (volume fraction < 1)"))
         from ._resources import SHARE, available_memory, boundary_matrix_bytes_at_least
 
         avail = available_memory()
@@ -360,9 +388,9 @@ class Scene:
             value, grid = parts.get(key, (d.marker_spacing, 0.0))
             parts[key] = (value, grid + matrices)
         if fiber_ok:
-            key = "fiber.length" if f.length > 0 else "fiber.ds_over_h"
+            key = "fiber.lengths" if f.lengths else "fiber.length" if f.length > 0 else "fiber.ds_over_h"
             ds = f.ds_over_h * d.h
-            parts[key] = (getattr(f, key[6:]), 2000.0 * (self.fiber_length() / ds + 1) if ds > 0 else math.inf)
+            parts[key] = (getattr(f, key[6:]), 2000.0 * (self.fiber_length() / ds + f.count) if ds > 0 else math.inf)
         total = sum(b for _, b in parts.values())
         if total > SHARE * avail:
             name, (value, _) = max(parts.items(), key=lambda kv: kv[1][1])
@@ -430,8 +458,12 @@ class Scene:
                                      "allowed: 0 in a sphere scene (or domain.kind = \"periodic\")"))
         if not self.suspension.enabled and not self.fiber.enabled and self.tracers.count == 0:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
-        if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:
-            problems.append(("fiber.phi", self.fiber.phi, "needed (> 0) when fiber.length = 0"))
+        f = self.fiber
+        if f.enabled and f.length == 0 and not f.lengths and f.phi <= 0:
+            problems.append(("fiber.phi", f.phi, "needed (> 0) when fiber.length = 0 and fiber.lengths is empty"))
+        if f.enabled and f.lengths and valid("fiber.count", "fiber.lengths") and len(f.lengths) != f.count:
+            problems.append(("fiber.lengths", list(f.lengths), f"gives {len(f.lengths)} lengths for fiber.count = {f.count}; "
+                             "allowed: one length per fiber, or an empty list"))
         problems += self._size_problems(valid)
         if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt", "time.fiber_scheme"):
             return problems
@@ -481,4 +513,6 @@ def _toml_value(v) -> str:
         return repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {v!r} to TOML")

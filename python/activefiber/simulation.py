@@ -226,6 +226,7 @@ class Simulation:
         grid = PeriodicGrid(d.n, d.length)
         q0 = isotropic_q(d.n, s.suspension.perturbation, s.suspension.seed, grid) if s.suspension.enabled else None
         fiber = None
+        self.fiber_offsets = None
         radius = s.walk_radius()
         if s.fiber.enabled:
             from . import fiber as fib
@@ -233,14 +234,12 @@ class Simulation:
 
             self.r_h = hydrodynamic_radius(d.kernel, grid)
             ds = s.fiber.ds_over_h * d.h
-            length = s.fiber.length or fib.fiber_length(s.fiber.phi, self.r_h, radius)
             params = fib.FiberParams(E=s.fiber.E, K=s.fiber.K, beta=s.suspension.beta, ds=ds)
-            m = fib.n_segments(length, ds)
+            segments = [n - 1 for n in s.fiber_point_counts()]
+            fiber, self.fiber_offsets = fib.random_conformations(segments, ds, radius, s.fiber.seed)
             if s.fiber.relax_steps > 0:
-                fiber, _ = fib.initial_conformation(m, params, radius=radius, seed=s.fiber.seed,
-                                                    max_steps=s.fiber.relax_steps)
-            else:
-                fiber = fib.random_conformation(m, ds, radius, s.fiber.seed)
+                fiber, _ = fib.relax(fiber, params, radius, offsets=self.fiber_offsets,
+                                     max_steps=s.fiber.relax_steps)
             self.fiber_params = params
         tracers = None
         if s.tracers.count:
@@ -275,6 +274,7 @@ class Simulation:
         centres = -d.length / 2 + (np.arange(n) + 0.5) * d.h
         coords = {"component": ["x", "y", "z"]}
         dims = {}
+        static = {}
         if fields:
             coords |= {"x": centres, "y": centres, "sym": list(SYM_NAMES)}
             space = ("x", "y", "z") if kind == "full" else ("x", "y")
@@ -284,12 +284,13 @@ class Simulation:
         if fiber is not None:
             coords["point"] = np.arange(fiber.shape[0])
             dims["fiber/X"] = ("point", "component")
+            static["fiber_offsets"] = np.asarray(self.fiber_offsets, dtype=np.int64)
         if tracers is not None:
             coords["tracer"] = np.arange(tracers.shape[0])
             dims["tracers/X"] = ("tracer", "component")
         return {"fiber": 0 if fiber is None else fiber.shape[0], "tracers": 0 if tracers is None else tracers.shape[0],
                 "fields": fields, "diagnostics": diags, "timings": list(PHASES), "state": state,
-                "geometry": geometry, "coords": coords, "dims": dims}
+                "geometry": geometry, "coords": coords, "dims": dims, "static": static}
 
     def build(self) -> "Simulation":
         """Initial state, stepper (sphere matrices formed or loaded) and run file."""
@@ -310,7 +311,8 @@ class Simulation:
         closure = engine_closure() if q0 is not None else None
         try:
             self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure, r_h=self.r_h,
-                                           cache_dir=str(self.cache_dir) if self.cache_dir else None)
+                                           cache_dir=str(self.cache_dir) if self.cache_dir else None,
+                                           fiber_offsets=None if fiber is None else list(map(int, self.fiber_offsets)))
             for operator, info in self.stepper.info.items():
                 if isinstance(info, dict) and info.get("cache_note"):
                     warnings.warn(f"sphere {operator} factor: {info['cache_note']}", stacklevel=2)
@@ -392,7 +394,7 @@ class Simulation:
 
         lay = self.writer.layout
         write_xdmf(self.path, self.scene, self.writer.times, lay["fiber"], lay["tracers"],
-                   nodes="geometry" in self.writer.f)
+                   nodes="geometry" in self.writer.f, fiber_offsets=lay["static"].get("fiber_offsets"))
 
     def write_checkpoint(self):
         self.writer.write_checkpoint(self.step, self.time, self.state())

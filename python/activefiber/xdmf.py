@@ -6,7 +6,8 @@ file). Each frame is a spatial collection at its time holding:
 - the stored fields (full fields, or the z = 0 mid-plane sections) as cell arrays ``Q_xx`` …
   ``Q_zz``, ``u_x``, ``u_y``, ``u_z`` of a structured mesh whose node coordinates are stored once
   in the run file (``/geometry/cell_nodes`` or ``/geometry/section_nodes``);
-- the fiber as one polyline, the tracers as points, in the same coordinates.
+- the fibers as one polyline each (one grid of mixed topology), the tracers as points, in the
+  same coordinates.
 
 Why explicit node coordinates: an XDMF uniform lattice (``3DCoRectMesh``) takes its slowest
 array index as z, while the run file's fields are ``[x][y][z]`` (z fastest); on a lattice every
@@ -95,9 +96,17 @@ def _series(scene, frames: int, fiber_points: int, tracer_points: int) -> dict:
     return out
 
 
-def write_view(h5_path, series: dict, frames: int) -> Path:
+def _polylines(offsets) -> np.ndarray:
+    """XDMF mixed-topology connectivity of one polyline per fiber: for each, the polyline's
+    type code 2, its number of points and its point indices."""
+    o = np.asarray(offsets, dtype=np.int64)
+    return np.concatenate([np.concatenate(([2, b - a], np.arange(a, b))) for a, b in zip(o[:-1], o[1:])])
+
+
+def write_view(h5_path, series: dict, frames: int, fiber_offsets=None) -> Path:
     """Write ``<run>.view``: ``/frame<f>/<name>``, a virtual dataset on frame ``f`` (and one
-    component) of each run-file series of ``series`` (see :func:`_series`)."""
+    component) of each run-file series of ``series`` (see :func:`_series`), and the point sets'
+    connectivity (the fibers' polylines at ``fiber_offsets``, one fiber when None)."""
     h5_path = Path(h5_path)
     out = h5_path.with_suffix(".view")
     tmp = out.with_name(out.name + ".tmp")
@@ -110,17 +119,21 @@ def write_view(h5_path, series: dict, frames: int) -> Path:
                 layout = h5py.VirtualLayout(shape=item, dtype="f8")
                 layout[...] = source[f, comp] if comp is not None else source[f]
                 v.create_virtual_dataset(f"frame{f}/{name}", layout, fillvalue=np.nan)
-            if comp is None:  # a point set: its one cell's point indices (the XDMF3 reader needs them)
+            if comp is None and name == "fiber":
+                v.create_dataset("fiber_connectivity", data=_polylines([0, shape[1]] if fiber_offsets is None else fiber_offsets))
+            elif comp is None:  # a point set: its one cell's point indices (the XDMF3 reader needs them)
                 v.create_dataset(f"{name}_connectivity", data=np.arange(shape[1], dtype=np.int64)[None, :])
     tmp.replace(out)
     return out
 
 
-def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int = 0, nodes: bool = True) -> Path:
+def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int = 0, nodes: bool = True,
+               fiber_offsets=None) -> Path:
     """Write ``<run>.xdmf`` (and its ``<run>.view``) describing the frames at ``times``.
 
     ``nodes``: the run file holds the node coordinates of :func:`node_coordinates` (false only
-    for files written before they were stored).
+    for files written before they were stored). ``fiber_offsets``: where each fiber starts
+    (``/fiber_offsets`` of the run file; None: one fiber).
     """
     h5_path = Path(h5_path)
     name = h5_path.name
@@ -129,7 +142,9 @@ def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int 
     n, h, lo = d.n, d.h, -d.length / 2
     frames = len(times)
     series = _series(scene, frames, fiber_points, tracer_points)
-    write_view(h5_path, series, frames)
+    offsets = fiber_offsets if fiber_offsets is not None else [0, fiber_points]
+    write_view(h5_path, series, frames, offsets)
+    fibers, connectivity = len(offsets) - 1, len(_polylines(offsets))
     kind = scene.output.fields
     body = []
     for f, t in enumerate(times):
@@ -140,13 +155,17 @@ def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int 
                      for key, (_, shape, comp) in series.items() if comp is not None]
             parts.append(f'<Grid Name="fields" GridType="Uniform">{_mesh(name, dim, n, nodes_path if nodes else None, lo, h)}'
                          f'{"".join(attrs)}</Grid>')
-        for key, topo in (("fiber", "Polyline"), ("tracers", "Polyvertex")):
+        for key in ("fiber", "tracers"):
             if key in series:
                 m = series[key][1][1]
-                cells = (f'<DataItem Dimensions="1 {m}" NumberType="Int" Precision="8" Format="HDF">'
-                         f'{view}:/{key}_connectivity</DataItem>')
-                parts.append(f'<Grid Name="{key}" GridType="Uniform"><Topology TopologyType="{topo}" '
-                             f'NumberOfElements="1" NodesPerElement="{m}">{cells}</Topology><Geometry GeometryType="XYZ">'
+                if key == "fiber":
+                    topology = (f'<Topology TopologyType="Mixed" NumberOfElements="{fibers}"><DataItem Dimensions="{connectivity}" '
+                                f'NumberType="Int" Precision="8" Format="HDF">{view}:/fiber_connectivity</DataItem></Topology>')
+                else:
+                    topology = (f'<Topology TopologyType="Polyvertex" NumberOfElements="1" NodesPerElement="{m}">'
+                                f'<DataItem Dimensions="1 {m}" NumberType="Int" Precision="8" Format="HDF">'
+                                f'{view}:/{key}_connectivity</DataItem></Topology>')
+                parts.append(f'<Grid Name="{key}" GridType="Uniform">{topology}<Geometry GeometryType="XYZ">'
                              f'{_hdf(view, f"/frame{f}/{key}", (m, 3))}</Geometry></Grid>')
         body.append(f'<Grid Name="frame{f}" GridType="Collection" CollectionType="Spatial">'
                     f'<Time Value="{float(t)!r}"/>{"".join(parts)}</Grid>')

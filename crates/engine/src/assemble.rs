@@ -9,9 +9,8 @@
 
 use crate::domain::{Flow, QSolver, SphereData};
 use crate::lagrangian::{Fiber, Mover, TangentField};
-use activefiber_fiber::FiberScheme;
 use crate::{Closure, EngineError, Stepper, Suspension, SuspensionParams};
-use activefiber_fiber::FiberParams;
+use activefiber_fiber::{Chains, FiberParams, FiberScheme};
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
 use activefiber_ib::Kernel;
 use activefiber_sphere::{factor_key, mobility_factor, scene_markers, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, FactorCache, FactorInfo, Markers, Operator};
@@ -34,11 +33,13 @@ pub struct SuspensionConfig {
     pub imposed_tangent: Option<[f64; 3]>,
 }
 
-/// The elastic fiber: parameters (`beta` is taken from the suspension), initial points
-/// (`3 (M + 1)`), how its tangents enter the suspension, and its hydrodynamic radius.
+/// The elastic fibers: parameters (`beta` is taken from the suspension), initial points
+/// (`3 N`), where each fiber starts (`None`: one fiber), how the tangents enter the
+/// suspension, and the fibers' hydrodynamic radius.
 pub struct FiberConfig {
     pub params: FiberParams,
     pub points: Vec<f64>,
+    pub chains: Option<Chains>,
     pub tangent_field: TangentField,
     pub r_h: f64,
     pub scheme: FiberScheme,
@@ -124,9 +125,12 @@ impl StepConfig {
         };
         let fiber = match fiber {
             None => None,
-            Some(FiberConfig { mut params, points, tangent_field, r_h, scheme }) => {
+            Some(FiberConfig { mut params, points, chains, tangent_field, r_h, scheme }) => {
                 params.beta = beta;
                 let mut fiber = Fiber::new(grid, kernel, params, points, tangent_field, r_h)?;
+                if let Some(chains) = chains {
+                    fiber.set_chains(chains)?;
+                }
                 if scheme == FiberScheme::Implicit {
                     fiber.use_implicit(crate::local_mobility(kernel, grid.h())?)?;
                 }

@@ -1,8 +1,12 @@
-//! Lagrangian components: the fiber (forces spread to the grid, tangents to the suspension,
+//! Lagrangian components: the fibers (forces spread to the grid, tangents to the suspension,
 //! moved by the interpolated velocity) and passive tracers (moved only).
+//!
+//! A scene's fibers are one [`Fiber`]: their points are stored one after the other and spread
+//! and interpolated together, and [`Chains`] keeps each fiber's mechanics (forces, tangents,
+//! the implicit step) to its own points, so the fibers interact only through the fluid.
 
 use crate::EngineError;
-use activefiber_fiber::{segment_midpoints, stretch_stats, tangents, Energy, FiberMechanics, FiberParams, FiberScheme, ImplicitStep, LocalMobility, StretchStats};
+use activefiber_fiber::{Chains, Energy, FiberMechanics, FiberParams, FiberScheme, ImplicitStep, LocalMobility, StretchStats};
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{Kernel, Placement, Spreader};
 
@@ -53,10 +57,12 @@ impl Mover {
     }
 }
 
-/// The elastic fiber and its buffers.
+/// The elastic fibers and their buffers.
 pub struct Fiber {
     pub params: FiberParams,
     pub mover: Mover,
+    /// Where each fiber's points start in `mover.x`.
+    chains: Chains,
     mech: FiberMechanics,
     forces: Vec<f64>,
     mids: Vec<f64>,
@@ -75,7 +81,8 @@ pub struct Fiber {
 impl Fiber {
     pub fn new(grid: Grid, kernel: &'static dyn Kernel, params: FiberParams, x: Vec<f64>, tangent_field: TangentField, r_h: f64) -> Result<Self, EngineError> {
         params.validate()?;
-        let m = x.len() / 3 - 1;
+        let chains = Chains::single(x.len() / 3)?;
+        let m = chains.segments();
         let comps = match tangent_field {
             TangentField::Vector => 3,
             TangentField::Tensor => 6,
@@ -83,6 +90,7 @@ impl Fiber {
         Ok(Fiber {
             params,
             mover: Mover::new(grid, kernel, x)?,
+            chains,
             mech: FiberMechanics::new(),
             forces: vec![0.0; 3 * (m + 1)],
             mids: vec![0.0; 3 * m],
@@ -95,6 +103,23 @@ impl Fiber {
             last_energy: Energy::default(),
             implicit: None,
         })
+    }
+
+    /// Treat the points as several fibers, one after the other as `chains` says (a new fiber
+    /// is one fiber of all its points).
+    pub fn set_chains(&mut self, chains: Chains) -> Result<(), EngineError> {
+        chains.check(&self.mover.x)?;
+        let (m, comps) = (chains.segments(), self.values.len() / self.chains.segments());
+        self.mids.resize(3 * m, 0.0);
+        self.tau.resize(3 * m, 0.0);
+        self.q_mid.resize(6 * m, 0.0);
+        self.values.resize(comps * m, 0.0);
+        self.chains = chains;
+        Ok(())
+    }
+
+    pub fn chains(&self) -> &Chains {
+        &self.chains
     }
 
     /// Advance with the linearly implicit step and this local mobility from now on.
@@ -118,8 +143,8 @@ impl Fiber {
         match self.implicit.as_mut() {
             None => self.mover.advance(u, dt),
             Some((mobility, step)) => {
-                let (params, mobility) = (self.params, *mobility);
-                self.mover.update_with(u, |x, v| Ok(step.advance(x, v, &params, &mobility, dt)?))
+                let (params, mobility, chains) = (self.params, *mobility, &self.chains);
+                self.mover.update_with(u, |x, v| Ok(chains.advance_implicit(step, x, v, &params, &mobility, dt)?))
             }
         }
     }
@@ -128,7 +153,7 @@ impl Fiber {
     /// and the energy of the current state (kept for [`Fiber::energy`]).
     pub fn evaluate(&mut self, q: Option<&[f64]>) -> Result<(), EngineError> {
         self.mover.locate()?;
-        segment_midpoints(&self.mover.x, &mut self.mids)?;
+        self.chains.midpoints(&self.mover.x, &mut self.mids)?;
         self.centres.set_points(&self.mids)?;
         let q_mid = match q {
             Some(q) if self.params.beta != 0.0 => {
@@ -137,7 +162,7 @@ impl Fiber {
             }
             _ => None,
         };
-        self.last_energy = self.mech.forces(&self.mover.x, q_mid, &self.params, &mut self.forces)?;
+        self.last_energy = self.chains.forces(&mut self.mech, &self.mover.x, q_mid, &self.params, &mut self.forces)?;
         Ok(())
     }
 
@@ -150,7 +175,7 @@ impl Fiber {
 
     /// The tangent tensor `T` at centres (`6 n³`) from the fiber at the located positions.
     pub fn tangent_tensor(&mut self, t_field: &mut [f64], work: &mut [f64]) -> Result<(), EngineError> {
-        tangents(&self.mover.x, &mut self.tau)?;
+        self.chains.tangents(&self.mover.x, &mut self.tau)?;
         let w = self.tau_scale * self.params.ds;
         let m = self.tau.len() / 3;
         match self.tangent_field {
@@ -185,6 +210,6 @@ impl Fiber {
     }
 
     pub fn stretch(&self) -> Result<StretchStats, EngineError> {
-        Ok(stretch_stats(&self.mover.x, self.params.ds)?)
+        Ok(self.chains.stretch_stats(&self.mover.x, self.params.ds)?)
     }
 }

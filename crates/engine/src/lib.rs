@@ -23,7 +23,7 @@ pub use assemble::{BuiltFactor, DomainConfig, FiberConfig, StepConfig, Suspensio
 pub use constraint::{FLOW_TOLERANCE, MAX_FLOW_ITERATIONS};
 pub use domain::{anchoring, Flow, QSolver, SphereData};
 pub use error::EngineError;
-pub use activefiber_fiber::FiberScheme;
+pub use activefiber_fiber::{Chains, FiberScheme};
 pub use lagrangian::{Fiber, Mover, TangentField};
 pub use line_mobility::{line_mobility, local_mobility, PACKING_MARGIN};
 pub use qrhs::{q_rhs, SuspensionParams};

@@ -22,6 +22,12 @@ pub enum FiberError {
     OutLayout { len: usize, points: usize },
     #[error("X: point {index} at distance {distance} from the centre is not inside the sphere of radius {radius}")]
     OutsideSphere { index: usize, distance: f64, radius: f64 },
+    #[error("fiber offsets: {reason}")]
+    ChainOffsets { reason: &'static str },
+    #[error("fiber {fiber}: {n} points is not allowed; every fiber needs at least 3 points")]
+    TooFewPointsIn { fiber: usize, n: usize },
+    #[error("X: {len} coordinates do not match {fibers} fibers of {points} points in all; expected shape ({points}, 3)")]
+    ChainLayout { len: usize, points: usize, fibers: usize },
     #[error("random walk: radius = {radius} is not allowed for ds = {ds}; expected radius > 4 ds")]
     SphereTooSmall { radius: f64, ds: f64 },
 }
@@ -30,5 +36,17 @@ impl FiberError {
     /// Whether the error is a numerical failure (as opposed to invalid input).
     pub fn is_numerical(&self) -> bool {
         matches!(self, FiberError::DegenerateSegment { .. })
+    }
+
+    /// The same error with point indices counted from `points` and segment indices from
+    /// `segments`: for an error of one fiber of several stored in one slice.
+    pub fn shifted(self, points: usize, segments: usize) -> Self {
+        match self {
+            FiberError::NonFinitePoint { index, value } => FiberError::NonFinitePoint { index: index + points, value },
+            FiberError::OutsideSphere { index, distance, radius } => FiberError::OutsideSphere { index: index + points, distance, radius },
+            FiberError::DegenerateSegment { index, length } => FiberError::DegenerateSegment { index: index + segments, length },
+            FiberError::NonFiniteQ { index } => FiberError::NonFiniteQ { index: index + segments },
+            other => other,
+        }
     }
 }

@@ -40,6 +40,7 @@
 //! is 1 at unit stretch). `Q_m` is given at the segment midpoints as `(M, 6)` symmetric components
 //! in the order `xx, xy, xz, yy, yz, zz` (the grid's `SYM_COMPONENTS`).
 
+mod chains;
 mod error;
 mod geometry;
 mod implicit;
@@ -49,6 +50,7 @@ mod rng;
 mod stability;
 mod walk;
 
+pub use chains::Chains;
 pub use error::FiberError;
 pub use geometry::{ghost_points, second_differences, segment_midpoints, stretch_stats, tangents, StretchStats};
 pub use implicit::{ImplicitStep, LocalMobility};
@@ -56,7 +58,7 @@ pub use mechanics::{Energy, FiberMechanics, FiberParams};
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};
 pub use rng::SplitMix64;
 pub use stability::{euler_time_step_limit, time_step_limit, EulerLimit, FiberScheme, BKP6_BEND, BKP6_STRETCH, IMPLICIT_BEND, IMPLICIT_STRETCH};
-pub use walk::random_walk;
+pub use walk::{random_walk, random_walks, START_BALL};
 
 /// Number of points handled by one rayon task. Fixed, so partitions (and every reduction) are
 /// independent of the thread count; below one chunk the kernels run serially.

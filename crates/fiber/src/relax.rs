@@ -19,7 +19,7 @@
 //! After an accepted step `Δt` grows by 1.25 up to the initial value. So the energy decreases
 //! monotonically and every point stays strictly inside the sphere.
 
-use crate::{n_points, FiberError, FiberMechanics, FiberParams, CHUNK};
+use crate::{n_points, Chains, FiberError, FiberMechanics, FiberParams, CHUNK};
 use rayon::prelude::*;
 
 /// Options of [`Relaxer::relax`]; [`RelaxOptions::for_fiber`] gives the documented defaults.
@@ -175,8 +175,9 @@ impl CellList {
         (c[0] * self.nc[1] + c[1]) * self.nc[2] + c[2]
     }
 
-    /// Call `visit(j, X_i - X_j, r²)` for every `j` with `|i-j| ≥ 2` and `r² < rc²`.
-    fn neighbours(&self, x: &[f64], i: usize, rc2: f64, mut visit: impl FnMut(usize, [f64; 3], f64)) {
+    /// Call `visit(j, X_i - X_j, r²)` for every `j` with `r² < rc²` that is not `i` or its
+    /// neighbour along the same fiber (`fiber_of[i]` numbers the fibers).
+    fn neighbours(&self, x: &[f64], fiber_of: &[u32], i: usize, rc2: f64, mut visit: impl FnMut(usize, [f64; 3], f64)) {
         let p = &x[3 * i..3 * i + 3];
         let c = self.coords(p);
         let range = |axis: usize| c[axis].saturating_sub(1)..(c[axis] + 2).min(self.nc[axis]);
@@ -185,7 +186,7 @@ impl CellList {
                 for d in range(2) {
                     let cell = self.cell_index([a, b, d]);
                     for &j in &self.idx[self.start[cell]..self.start[cell + 1]] {
-                        if i.abs_diff(j) < 2 {
+                        if i.abs_diff(j) < 2 && fiber_of[i] == fiber_of[j] {
                             continue;
                         }
                         let dx = [p[0] - x[3 * j], p[1] - x[3 * j + 1], p[2] - x[3 * j + 2]];
@@ -205,6 +206,8 @@ impl CellList {
 pub struct Relaxer {
     mech: FiberMechanics,
     cells: CellList,
+    /// The fiber of each point of the current relaxation.
+    fiber_of: Vec<u32>,
     force: Vec<f64>,
     trial: Vec<f64>,
     trial_force: Vec<f64>,
@@ -224,7 +227,7 @@ impl Relaxer {
             return (f64::INFINITY, 0.0);
         }
         self.cells.build(x, rc);
-        let cells = &self.cells;
+        let (cells, fiber_of) = (&self.cells, self.fiber_of.as_slice());
         let chunks = out.len().div_ceil(3 * CHUNK);
         self.partial.resize(chunks, [0.0; 2]);
         out.par_chunks_mut(3 * CHUNK).zip(self.partial.par_iter_mut()).enumerate().for_each(|(chunk, (f, part))| {
@@ -232,7 +235,7 @@ impl Relaxer {
             for local in 0..f.len() / 3 {
                 let i = chunk * CHUNK + local;
                 let mut g = [0.0; 3];
-                cells.neighbours(x, i, rc * rc, |_, dx, r2| {
+                cells.neighbours(x, fiber_of, i, rc * rc, |_, dx, r2| {
                     let r = r2.sqrt();
                     let (phi, dphi) = shifted(r, rc);
                     energy += eps * phi;
@@ -265,15 +268,26 @@ impl Relaxer {
     }
 
     /// Total energy `ℰ_h + ℰ_ev + ℰ_wall` and force `G` (into `out`) at `x`.
-    fn evaluate(&mut self, x: &[f64], q: Option<&[f64]>, p: &FiberParams, o: &RelaxOptions, out: &mut [f64]) -> Result<(f64, f64), FiberError> {
-        let fiber = self.mech.forces(x, q, p, out)?.total();
+    fn evaluate(&mut self, x: &[f64], chains: &Chains, q: Option<&[f64]>, p: &FiberParams, o: &RelaxOptions, out: &mut [f64]) -> Result<(f64, f64), FiberError> {
+        let fiber = chains.forces(&mut self.mech, x, q, p, out)?.total();
         let (ev, dmin) = self.excluded_volume(x, o, out);
         Ok((fiber + ev, dmin))
     }
 
-    /// Relax `x` in place (see the module docs). `x` must start strictly inside the sphere.
+    /// Relax one fiber `x` in place (see the module docs). `x` must start strictly inside the
+    /// sphere.
     pub fn relax(&mut self, x: &mut [f64], q_mid: Option<&[f64]>, p: &FiberParams, o: &RelaxOptions) -> Result<RelaxReport, FiberError> {
-        let n = n_points(x)?;
+        let chains = Chains::single(n_points(x)?)?;
+        self.relax_chains(x, &chains, q_mid, p, o)
+    }
+
+    /// Relax several fibers stored one after the other in `x` in place: each fiber's own energy
+    /// plus the excluded volume between all points that are not neighbours along one fiber, so
+    /// that no two fibers intersect either. `q_mid` holds the Q of all segments.
+    pub fn relax_chains(&mut self, x: &mut [f64], chains: &Chains, q_mid: Option<&[f64]>, p: &FiberParams, o: &RelaxOptions) -> Result<RelaxReport, FiberError> {
+        chains.check(x)?;
+        let n = chains.points();
+        self.fiber_of = chains.fiber_of_points();
         p.validate()?;
         o.validate()?;
         if let Some((index, pt)) = x.chunks_exact(3).enumerate().find(|(_, pt)| pt[0] * pt[0] + pt[1] * pt[1] + pt[2] * pt[2] >= o.radius * o.radius) {
@@ -287,7 +301,7 @@ impl Relaxer {
         trial.resize(3 * n, 0.0);
         trial_force.resize(3 * n, 0.0);
         let result = (|| {
-            let (mut energy, mut dmin) = self.evaluate(x, q_mid, p, o, &mut force)?;
+            let (mut energy, mut dmin) = self.evaluate(x, chains, q_mid, p, o, &mut force)?;
             let mut report = RelaxReport { steps: 0, rejected: 0, energies: vec![energy], max_force: 0.0, converged: false, min_distance: dmin };
             let mut dt = o.dt;
             let max_force = |f: &[f64]| f.chunks_exact(3).map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt()).fold(0.0, f64::max);
@@ -300,7 +314,7 @@ impl Relaxer {
                     for ((t, xi), g) in trial.iter_mut().zip(x.iter()).zip(&force) {
                         *t = xi + dt * g;
                     }
-                    let (e1, d1) = self.evaluate(&trial, q_mid, p, o, &mut trial_force)?;
+                    let (e1, d1) = self.evaluate(&trial, chains, q_mid, p, o, &mut trial_force)?;
                     if e1 <= energy {
                         x.copy_from_slice(&trial);
                         std::mem::swap(&mut force, &mut trial_force);
@@ -329,9 +343,11 @@ impl Relaxer {
     }
 }
 
-/// Smallest distance between points with `|i-j| ≥ 2` closer than `cutoff` (cell list), or `None`.
-pub fn min_nonneighbour_distance(x: &[f64], cutoff: f64) -> Result<Option<f64>, FiberError> {
-    n_points(x)?;
+/// Smallest distance between points that are not neighbours along one fiber (`|i-j| ≥ 2`
+/// within a fiber, any pair of different fibers) closer than `cutoff` (cell list), or `None`.
+pub fn min_nonneighbour_distance(x: &[f64], chains: &Chains, cutoff: f64) -> Result<Option<f64>, FiberError> {
+    chains.check(x)?;
+    let fiber_of = chains.fiber_of_points();
     if !(cutoff > 0.0 && cutoff.is_finite()) {
         return Err(FiberError::Parameter { name: "cutoff", value: cutoff, allowed: "a finite cut-off > 0" });
     }
@@ -339,7 +355,7 @@ pub fn min_nonneighbour_distance(x: &[f64], cutoff: f64) -> Result<Option<f64>, 
     cells.build(x, cutoff);
     let mut best = f64::INFINITY;
     for i in 0..x.len() / 3 {
-        cells.neighbours(x, i, cutoff * cutoff, |_, _, r2| best = best.min(r2));
+        cells.neighbours(x, &fiber_of, i, cutoff * cutoff, |_, _, r2| best = best.min(r2));
     }
     Ok(best.is_finite().then(|| best.sqrt()))
 }
@@ -365,7 +381,14 @@ mod tests {
     fn cell_list_min_distance_matches_brute_force() {
         let x = random_walk(1500, 0.05, 0.4, 3).unwrap();
         let d = brute_min(&x);
-        assert_eq!(min_nonneighbour_distance(&x, 0.1).unwrap(), Some(d));
+        assert_eq!(min_nonneighbour_distance(&x, &Chains::single(1500).unwrap(), 0.1).unwrap(), Some(d));
+    }
+
+    /// [`Relaxer::evaluate`] of one fiber.
+    fn evaluate(r: &mut Relaxer, x: &[f64], p: &FiberParams, o: &RelaxOptions, f: &mut [f64]) -> (f64, f64) {
+        let chains = Chains::single(x.len() / 3).unwrap();
+        r.fiber_of = chains.fiber_of_points();
+        r.evaluate(x, &chains, None, p, o, f).unwrap()
     }
 
     #[test]
@@ -375,15 +398,15 @@ mod tests {
         let o = RelaxOptions { radius: 0.25, ev_strength: 1e-4, cutoff: 0.1, ..RelaxOptions::for_fiber(&p, 0.25) };
         let mut r = Relaxer::new();
         let mut f = vec![0.0; x.len()];
-        r.evaluate(&x, None, &p, &o, &mut f).unwrap();
+        evaluate(&mut r, &x, &p, &o, &mut f);
         let (h, mut err, mut scale) = (1e-7, 0.0f64, 0.0f64);
         let mut tmp = vec![0.0; x.len()];
         for i in 0..x.len() {
             let mut xp = x.clone();
             xp[i] += h;
-            let ep = r.evaluate(&xp, None, &p, &o, &mut tmp).unwrap().0;
+            let ep = evaluate(&mut r, &xp, &p, &o, &mut tmp).0;
             xp[i] -= 2.0 * h;
-            let em = r.evaluate(&xp, None, &p, &o, &mut tmp).unwrap().0;
+            let em = evaluate(&mut r, &xp, &p, &o, &mut tmp).0;
             let g = (ep - em) / (2.0 * h);
             err = err.max((f[i] + g).abs());
             scale = scale.max(g.abs());
@@ -399,7 +422,7 @@ mod tests {
         let run = |threads| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let mut f = vec![0.0; x.len()];
-            let e = pool.install(|| Relaxer::new().evaluate(&x, None, &p, &o, &mut f).unwrap());
+            let e = pool.install(|| evaluate(&mut Relaxer::new(), &x, &p, &o, &mut f));
             (e, f)
         };
         assert_eq!(run(1), run(3));
@@ -414,5 +437,40 @@ mod tests {
         assert!(rep.energies.windows(2).all(|w| w[1] <= w[0]));
         assert!(x.chunks_exact(3).all(|q| (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() < 0.5));
         assert!(brute_min(&x) > 0.5 * p.ds, "min distance {}", brute_min(&x) / p.ds);
+    }
+
+    #[test]
+    fn the_end_of_one_fiber_repels_the_start_of_the_next() {
+        // consecutive in the flat slice but on different fibers: the pair (2, 3) counts
+        let x = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.2, 0.0, 0.0, 0.2, 0.01, 0.0, 0.3, 0.01, 0.0, 0.4, 0.01, 0.0];
+        let two = Chains::from_points(&[3, 3]).unwrap();
+        let d = min_nonneighbour_distance(&x, &two, 0.05).unwrap().unwrap();
+        assert!((d - 0.01).abs() < 1e-15, "{d}");
+        assert_eq!(min_nonneighbour_distance(&x, &Chains::single(6).unwrap(), 0.05).unwrap(), None);
+    }
+
+    #[test]
+    fn relaxation_separates_crossing_fibers() {
+        // two walks from nearby starts cross each other many times; after relaxation no two
+        // points of different fibers are closer than half a spacing
+        let p = FiberParams { e: 1e-4, k: 10.0, beta: 0.0, ds: 0.02 };
+        let a = random_walk(600, p.ds, 0.3, 1).unwrap();
+        let b: Vec<f64> = random_walk(600, p.ds, 0.3, 2).unwrap().iter().map(|v| v + 0.013).collect();
+        let mut x = [a, b].concat();
+        let chains = Chains::from_points(&[600, 600]).unwrap();
+        let cross = |x: &[f64]| {
+            let mut best = f64::INFINITY;
+            for i in 0..600 {
+                for j in 600..1200 {
+                    best = best.min((0..3).map(|k| (x[3 * i + k] - x[3 * j + k]).powi(2)).sum::<f64>());
+                }
+            }
+            best.sqrt()
+        };
+        assert!(cross(&x) < 0.3 * p.ds, "the test needs crossing walks: {}", cross(&x) / p.ds);
+        let o = RelaxOptions { max_steps: 400, ..RelaxOptions::for_fiber(&p, 0.5) };
+        let rep = Relaxer::new().relax_chains(&mut x, &chains, None, &p, &o).unwrap();
+        assert!(rep.energies.windows(2).all(|w| w[1] <= w[0]));
+        assert!(cross(&x) > 0.5 * p.ds, "closest pair of different fibers {} ds", cross(&x) / p.ds);
     }
 }

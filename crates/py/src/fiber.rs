@@ -4,7 +4,7 @@
 
 use crate::arrays::{check_shape, f64_array, f64_array_mut};
 use crate::call::detached;
-use activefiber_fiber::{self as fiber, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
+use activefiber_fiber::{self as fiber, Chains, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
 use ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use std::sync::Mutex;
@@ -158,6 +158,20 @@ fn fiber_random_walk(py: Python<'_>, n_points: usize, ds: f64, radius: f64, seed
     Ok(to_points(x).into_pyarray(py))
 }
 
+/// Several fibers' random walks (`points[c]` points each) one after the other, and their
+/// point offsets `[0, …, N]`: one fiber is [`fiber_random_walk`]; several start apart
+/// (`activefiber_fiber::random_walks`).
+#[pyfunction]
+fn fiber_random_walks(py: Python<'_>, points: Vec<usize>, ds: f64, radius: f64, seed: u64) -> PyResult<(Bound<'_, PyArray2<f64>>, Vec<usize>)> {
+    let (x, chains) = detached(py, || fiber::random_walks(&points, ds, radius, seed))?;
+    Ok((to_points(x).into_pyarray(py), chains.offsets().to_vec()))
+}
+
+/// The chains of `offsets` (one fiber of all `n` points when None).
+fn chains(offsets: Option<Vec<usize>>, n: usize) -> PyResult<Chains> {
+    offsets.map_or_else(|| Chains::single(n), Chains::from_offsets).map_err(crate::errors::to_pyerr)
+}
+
 /// The default relaxation options for these parameters, as a dict.
 #[pyfunction]
 fn fiber_relax_defaults(py: Python<'_>, e: f64, k: f64, beta: f64, ds: f64, radius: f64) -> PyResult<Bound<'_, PyDict>> {
@@ -174,9 +188,10 @@ fn fiber_relax_defaults(py: Python<'_>, e: f64, k: f64, beta: f64, ds: f64, radi
     Ok(d)
 }
 
-/// Relax a conformation; returns the new points and a report dict.
+/// Relax a conformation (several fibers when `offsets` is given); returns the new points and a
+/// report dict.
 #[pyfunction]
-#[pyo3(signature = (x, q_mid, e, k, beta, ds, radius, ev_strength, cutoff, dt, max_steps, force_tol))]
+#[pyo3(signature = (x, q_mid, e, k, beta, ds, radius, ev_strength, cutoff, dt, max_steps, force_tol, offsets=None))]
 fn fiber_relax<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
@@ -191,13 +206,15 @@ fn fiber_relax<'py>(
     dt: f64,
     max_steps: usize,
     force_tol: f64,
+    offsets: Option<Vec<usize>>,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
     let arrays = FiberArrays::new(x, q_mid)?;
     let (xs, qs) = arrays.slices()?;
+    let chains = chains(offsets, xs.len() / 3)?;
     let o = RelaxOptions { radius, ev_strength, cutoff, dt, max_steps, force_tol };
     let (out, rep) = detached(py, || {
         let mut out = xs.to_vec();
-        let rep = Relaxer::new().relax(&mut out, qs, &params(e, k, beta, ds), &o)?;
+        let rep = Relaxer::new().relax_chains(&mut out, &chains, qs, &params(e, k, beta, ds), &o)?;
         Ok::<_, FiberError>((out, rep))
     })?;
     let d = PyDict::new(py);
@@ -210,12 +227,15 @@ fn fiber_relax<'py>(
     Ok((to_points(out).into_pyarray(py), d))
 }
 
-/// Smallest distance between points `|i - j| >= 2` closer than `cutoff`, or `None`.
+/// Smallest distance between points that are not neighbours along one fiber closer than
+/// `cutoff`, or `None`.
 #[pyfunction]
-fn fiber_min_nonneighbour_distance(py: Python<'_>, x: &Bound<'_, PyAny>, cutoff: f64) -> PyResult<Option<f64>> {
+#[pyo3(signature = (x, cutoff, offsets=None))]
+fn fiber_min_nonneighbour_distance(py: Python<'_>, x: &Bound<'_, PyAny>, cutoff: f64, offsets: Option<Vec<usize>>) -> PyResult<Option<f64>> {
     let xa = points(x)?;
     let xs = xa.as_slice()?;
-    detached(py, || fiber::min_nonneighbour_distance(xs, cutoff))
+    let chains = chains(offsets, xs.len() / 3)?;
+    detached(py, || fiber::min_nonneighbour_distance(xs, &chains, cutoff))
 }
 
 /// `(stretching, bending)` time-step limits of the 6-point kernel for the fiber scheme
@@ -245,6 +265,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fiber_ghost_points, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_second_differences, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_random_walk, m)?)?;
+    m.add_function(wrap_pyfunction!(fiber_random_walks, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_relax_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_relax, m)?)?;
     m.add_function(wrap_pyfunction!(fiber_min_nonneighbour_distance, m)?)?;

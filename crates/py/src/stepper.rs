@@ -5,7 +5,7 @@ use crate::arrays::f64_array;
 use crate::call::{detached, detached_interruptible};
 use crate::closure::PyBinghamClosure;
 use activefiber_engine::{DomainConfig, FiberConfig, StepConfig, Stepper, SuspensionConfig, SuspensionParams, TangentField};
-use activefiber_fiber::FiberParams;
+use activefiber_fiber::{Chains, FiberParams};
 use activefiber_grid::Grid;
 use activefiber_ib::kernel;
 use activefiber_sphere::DomainOptions;
@@ -31,7 +31,8 @@ fn flat(a: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<Vec<f64>>> 
 }
 
 /// The engine's configuration of a validated `Scene` with its initial state.
-fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec<f64>>, tracers: Option<Vec<f64>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>) -> PyResult<StepConfig> {
+#[allow(clippy::too_many_arguments)]
+fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec<f64>>, fiber_offsets: Option<Vec<usize>>, tracers: Option<Vec<f64>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>) -> PyResult<StepConfig> {
     let (n, length): (usize, f64) = (field(scene, "domain", "n")?, field(scene, "domain", "length")?);
     let grid = Grid::new(n, length).map_err(crate::errors::to_pyerr)?;
     let kern = kernel(&field::<String>(scene, "domain", "kernel")?).map_err(crate::errors::to_pyerr)?;
@@ -73,7 +74,8 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
             let ds = field::<f64>(scene, "fiber", "ds_over_h")? * grid.h();
             let r_h = r_h.ok_or_else(|| PyValueError::new_err("r_h: a scene with a fiber needs its hydrodynamic radius (activefiber.ib.hydrodynamic_radius)"))?;
             let scheme = crate::fiber::fiber_scheme(&field::<String>(scene, "time", "fiber_scheme")?)?;
-            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, tangent_field, r_h, scheme })
+            let chains = fiber_offsets.map(Chains::from_offsets).transpose().map_err(crate::errors::to_pyerr)?;
+            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, chains, tangent_field, r_h, scheme })
         }
     };
     Ok(StepConfig { grid, dt: field(scene, "time", "dt")?, kernel: kern, domain, suspension, fiber, tracers })
@@ -91,15 +93,17 @@ pub struct PyStepper {
 impl PyStepper {
     /// Parameters: a validated `Scene`; the initial Q (`(6, n, n, n)`, or None without a
     /// suspension; outside a sphere it is replaced by the wall's anchoring), fiber points
-    /// (`(M+1, 3)` or None), tracer points (`(T, 3)` or None), the closure (None without a
+    /// (`(N, 3)` or None; several fibers one after the other, fiber c at points
+    /// `fiber_offsets[c] .. fiber_offsets[c + 1]`, one fiber when `fiber_offsets` is None), tracer points (`(T, 3)` or None), the closure (None without a
     /// suspension), the fiber's hydrodynamic radius `r_h`, the sphere factor cache folder, and
     /// `imposed_tangent`, a 3-vector τ whose uniform `T = ττ` aligns the suspension in place of
     /// a fiber's (the frozen space-filling fiber of the linear stability analysis' base state
     /// when |τ| = 1).
     #[new]
-    #[pyo3(signature = (scene, q0=None, fiber=None, tracers=None, closure=None, *, r_h=None, cache_dir=None, imposed_tangent=None))]
-    fn new(py: Python<'_>, scene: &Bound<'_, PyAny>, q0: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>) -> PyResult<Self> {
-        let config = step_config(scene, flat(q0, "q0")?, flat(fiber, "fiber")?, flat(tracers, "tracers")?, closure, r_h, cache_dir, imposed_tangent)?;
+    #[pyo3(signature = (scene, q0=None, fiber=None, tracers=None, closure=None, *, r_h=None, cache_dir=None, imposed_tangent=None, fiber_offsets=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(py: Python<'_>, scene: &Bound<'_, PyAny>, q0: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>, fiber_offsets: Option<Vec<usize>>) -> PyResult<Self> {
+        let config = step_config(scene, flat(q0, "q0")?, flat(fiber, "fiber")?, fiber_offsets, flat(tracers, "tracers")?, closure, r_h, cache_dir, imposed_tangent)?;
         let n = config.grid.n();
         let radius = match &config.domain {
             DomainConfig::Sphere { options, .. } => Some(options.radius),
