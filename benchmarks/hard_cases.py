@@ -10,7 +10,8 @@ steps the script checks, on the stepper's state:
 - the fiber's stretch (largest |X_s| - 1 over the segments),
 - no fiber point outside the sphere (largest |X| / R),
 
-and a run that stops records its error message (which must name the step and the field).
+and writes a frame, as a run does (so the scene's `fiber.max_stretch` guard applies); a run that
+stops records its error message, which names the step and the field.
 
 Usage: python benchmarks/hard_cases.py [--quick]
 Writes results/hard_cases.md.
@@ -87,7 +88,7 @@ def invariants(sim):
         q6 = q.reshape(6, -1)
         if inside is not None:
             q6 = q6[:, inside.reshape(-1)]
-        full = from_sym6(np.moveaxis(q6, 0, -1))
+        full = from_sym6(q6, axis=0)
         out["trace"] = float(np.abs(np.trace(full, axis1=-2, axis2=-1) - 1).max())
         out["eig_min"] = float(np.linalg.eigvalsh(full)[:, 0].min())
         out["s_mean"] = float(((3 * np.linalg.eigvalsh(full)[:, -1] - 1) / 2).mean())
@@ -114,7 +115,8 @@ def run_case(name, scene, prepare=None, every=100):
     try:
         while sim.stepper.step < total:
             sim.stepper.run(min(every, total - sim.stepper.step))
-            projections += sim.stepper.diagnostics()["closure_projections"]
+            sim.write_frame()  # as a run does: a frame, and the fiber.max_stretch guard
+            projections += sim.last_diagnostics["closure_projections"]
             inv = invariants(sim)
             for key, pick in (("trace", max), ("eig_min", min), ("stretch", max), ("radius", max)):
                 if key in inv:
@@ -149,7 +151,7 @@ def cases(quick: bool):
                    sphere_scene(n=n, length=length, dt=dt, steps=k, time={"fiber_scheme": scheme, "dt": dt, "steps": k}), None)
     yield f"periodic n = 16 with a fiber, {long} steps of dt = 0.02", periodic_scene(steps=long), None
     yield (f"sphere n = 24, {long} steps of dt = 0.05 (implicit)",
-           sphere_scene(n=24, length=2.8, dt=0.05, steps=long, time={"fiber_scheme": "implicit"}), None)
+           sphere_scene(n=24, length=3.0, dt=0.05, steps=long, time={"fiber_scheme": "implicit"}), None)
 
 
 def main():
@@ -159,7 +161,10 @@ def main():
     import activefiber
 
     activefiber.set_num_threads(2)
-    rows = [run_case(name, scene, prepare) for name, scene, prepare in cases(args.quick)]
+    rows = []
+    for name, scene, prepare in cases(args.quick):
+        rows.append(run_case(name, scene, prepare))
+        print(rows[-1], flush=True)
     text = header("Hard cases: invariants held or a clean stop", __doc__.split("\n\n")[1]) + "\n" + table(
         ["case", "steps", "outcome", "max |tr Q - 1|", "min eig Q", "mean s (last)", "max stretch",
          "max |X|/R", "closure projections", "wall (s)"], rows)

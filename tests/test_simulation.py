@@ -440,3 +440,31 @@ def test_a_run_whose_cache_folder_cannot_be_written_warns_and_runs(tmp_path):
         path = Simulation(tiny("quickstart", tmp_path, steps=2), cache_dir=blocked).run()
     with open_run(path) as run:
         assert run.frames == 2
+
+
+def test_a_fiber_stretched_beyond_max_stretch_stops_the_run_which_resumes_with_a_looser_limit(tmp_path):
+    def scene(path, limit):
+        # an unrelaxed walk: every segment at rest length, stretched by the flow from there
+        s = tiny("quickstart", tmp_path, steps=12, fiber={"relax_steps": 0}).to_dict()
+        s["fiber"]["max_stretch"] = limit
+        s["output"].update(path=str(path), every=2, checkpoint_every=4)
+        return Scene.from_dict(s)
+
+    full = Simulation(scene(tmp_path / "full.h5", 0.0), cache_dir=tmp_path / "cache").run()
+    with open_run(full) as run:
+        worst = np.maximum(run.diagnostic("stretch_max"), -run.diagnostic("stretch_min"))
+    # a limit between the initial stretch and the largest one of the run: the first frame past it
+    limit = 0.5 * (worst[0] + worst.max())
+    first = int(np.argmax(worst > limit))
+    assert first > 0
+    cut = tmp_path / "cut.h5"
+    with pytest.raises(NumericalError, match="fiber.max_stretch") as e:
+        Simulation(scene(cut, limit), cache_dir=tmp_path / "cache").run()
+    assert e.value.step == 2 * first and e.value.field == "fiber stretch"
+    with open_run(cut) as run:
+        assert run.frames == first + 1  # the offending frame is kept
+    # the guard is not part of the scene's identity: the run resumes with it lifted
+    Simulation(scene(cut, 0.0), resume=True, cache_dir=tmp_path / "cache").run()
+    with open_run(full) as a, open_run(cut) as b:
+        np.testing.assert_array_equal(a.steps, b.steps)
+        np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])

@@ -55,11 +55,17 @@ def series_names(f: h5py.File) -> list[str]:
     return root + [f"{group}/{name}" for group in SERIES_GROUPS if group in f for name in f[group]]
 
 
+#: Scene fields that do not change a run's trajectory, so a resume may change them.
+NOT_IDENTITY = {("output", "path"), ("fiber", "max_stretch")}
+
+
 def scene_differences(stored: str, current: str) -> list[str]:
     """The fields in which two scenes (TOML text) differ, as ``"section.field: stored A, now B"``.
 
-    A scene's identity is its content: the scene's ``name`` (a file's stem) and ``output.path``
-    (where the file is) do not count, so a copied or renamed scene file resumes the same run.
+    A scene's identity is its content: the scene's ``name`` (a file's stem), ``output.path``
+    (where the file is) and the run guard ``fiber.max_stretch`` (it stops a run, it does not
+    change one) do not count, so a copied or renamed scene file resumes the same run, and a run
+    stopped by the guard resumes with a looser one.
     """
     from .errors import SceneError
     from .scene import Scene
@@ -71,7 +77,7 @@ def scene_differences(stored: str, current: str) -> list[str]:
     out = []
     for section in a.keys() - {"name"}:
         for key in a[section]:
-            if (section, key) == ("output", "path"):
+            if (section, key) in NOT_IDENTITY:
                 continue
             if a[section][key] != b[section][key]:
                 out.append(f"{section}.{key}: stored {a[section][key]!r}, now {b[section][key]!r}")

@@ -125,6 +125,8 @@ class Fiber:
     ds_over_h    point spacing ds in units of h, in (0, 2]
     seed         seed of the random initial walk, integer >= 0
     relax_steps  relaxation iterations of the initial walk, integer >= 0
+    max_stretch  the run stops if a segment's stretch |X_s| - 1 leaves [-max_stretch, max_stretch]
+                 at a frame, >= 0 (0: no limit); a run guard, not physics (a resume may change it)
     """
 
     enabled: bool = _spec(True, "true or false")
@@ -138,6 +140,7 @@ class Fiber:
     ds_over_h: float = _spec(0.5, "in (0, 2]", lambda v: 0 < v <= 2)
     seed: int = _spec(0, "integer >= 0", _nonneg)
     relax_steps: int = _spec(2000, "integer >= 0", _nonneg)
+    max_stretch: float = _spec(0.25, ">= 0 (0: no limit)", _nonneg)
 
 
 @dataclass

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, analysis
+from .errors import NumericalError
 from .output import NoCheckpointError, RunWriter, prepare_path
 from .scene import Scene
 from .tensors import DIAGONAL, SYM_NAMES
@@ -386,6 +387,23 @@ class Simulation:
         for name in PHASES:
             data[f"timings/{name}"] = float(timings.get(name, 0.0))
         self.writer.write_frame(self.step, self.time, data)
+        self._check_stretch(diag)
+
+    def _check_stretch(self, diag: dict) -> None:
+        """Stop (after the frame is written) when a segment's stretch leaves the scene's
+        ``fiber.max_stretch``: the fiber of the model is nearly inextensible (about 1% at K = 10
+        in the paper; at most 8% in every paper scene run here), and a fiber stretched by tens of
+        percent is a flow the step or the stiffness does not resolve."""
+        limit = self.scene.fiber.max_stretch
+        if not limit or "stretch_max" not in diag:
+            return
+        worst = max(diag["stretch_max"], -diag["stretch_min"])
+        if worst > limit:
+            raise NumericalError(
+                f"the fiber's stretch |X_s| - 1 reached {worst:+.3g}, beyond fiber.max_stretch = {limit:g}: the flow "
+                "stretches the fiber faster than its stretching modulus restores it, and the nearly inextensible "
+                "fiber of the model no longer holds; raise fiber.K, lower time.dt or refine domain.n, or raise "
+                "fiber.max_stretch (0: no limit) and resume", step=self.step, time=self.time, field="fiber stretch")
 
     def write_xdmf(self):
         """Refresh the XDMF sidecar (at checkpoints and when the file closes: rewriting it every
