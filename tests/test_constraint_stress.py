@@ -102,12 +102,6 @@ def test_negative_values_are_refused_naming_the_field(name):
         Scene.from_dict({"domain": {"kind": "periodic"}, "suspension": {name: -0.1}})
 
 
-@pytest.mark.parametrize("name", ["sigma_b", "zeta"])
-def test_sphere_scene_refuses_the_full_model_naming_the_field(name):
-    with pytest.raises(SceneError, match=f"suspension.{name} = 0.2: is implemented in a periodic box only"):
-        Scene.from_dict({"domain": {"kind": "sphere"}, "suspension": {name: 0.2}})
-
-
 def test_flow_that_does_not_converge_is_a_numerical_error_naming_the_step(tmp_path):
     # Q aligned at 45° in the xy plane couples the shear mode u_y(x) through S_xyxy ≈ 0.2: with
     # σ_b = 50 the iteration's factor is about (σ_b/15 - 50 · 0.2)/(1 + σ_b/15) < -1, it diverges
@@ -120,3 +114,160 @@ def test_flow_that_does_not_converge_is_a_numerical_error_naming_the_step(tmp_pa
     with pytest.raises(NumericalError, match="did not converge at step 1"):
         sim.stepper.run(3)
     sim.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# The sphere: the constrained (no-slip) solve inside the fixed point, the stresses masked by χ
+# (docs/model.md §2.5, §2.7). The independent side is tests/reference_step.py's NumPy operators,
+# the NumPy closure table and SphereDomain's constrained solves (the same cached factors).
+
+SPHERE_N, SPHERE_BOX = 24, 3.0
+
+
+@pytest.fixture(scope="module")
+def sphere_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("sphere_cache")
+
+
+def sphere_sim(tmp_path, cache, name, steps=2, **suspension):
+    scene = Scene.from_dict({
+        "domain": {"kind": "sphere", "n": SPHERE_N, "length": SPHERE_BOX},
+        "suspension": {"perturbation": 0.05, **suspension},
+        "fiber": {"enabled": False},
+        "time": {"dt": 0.02, "steps": steps},
+        "output": {"path": str(tmp_path / f"{name}.h5"), "every": steps, "fields": "none"},
+    })
+    return scene, Simulation(scene, cache_dir=cache).build()
+
+
+def sphere_domain(scene, cache):
+    from activefiber.grid import PeriodicGrid, SphereDomain
+
+    d = scene.domain
+    return SphereDomain(PeriodicGrid(d.n, d.length), radius=d.radius, marker_spacing=d.marker_spacing,
+                        kernel=d.kernel, inset=d.marker_inset, cache_dir=cache)
+
+
+def numpy_stresses(q, u, h, table):
+    """Q, W = Q·Q − S_B(Q):Q and S_B(Q):E(u) as (n, n, n, 3, 3), from the NumPy closure table."""
+    from reference_step import closure_contract, full_tensor, velocity_gradient
+
+    full = full_tensor(q)
+    g = velocity_gradient(u, h)
+    se = closure_contract(q, 0.5 * (g + g.transpose(1, 0, 2, 3, 4)), table)
+    w = full @ full - closure_contract(q, np.moveaxis(full, (-2, -1), (0, 1)), table)
+    return full, w, se
+
+
+def six(t):
+    from activefiber.tensors import SYM_INDEX
+
+    return np.ascontiguousarray(np.stack([t[..., a, b] for a, b in SYM_INDEX]))
+
+
+def test_sphere_fixed_point_solves_the_confined_stokes_equation_with_the_masked_stresses(tmp_path, sphere_cache):
+    """The converged u of a step satisfies u = L_c⁻¹ ∇·[χ (σ_a Q − 2σ_bζ W + σ_b S_B(Q):E(u))]
+    (L_c the no-slip solve) to the fixed point's tolerance, with every term formed independently.
+    The same residual is far larger if any term is dropped or not masked: the check sees each."""
+    from activefiber.closure.table import Table
+    from reference_step import tensor_divergence
+
+    sigma_a, sigma_b, zeta = -1.0, 1.0, 0.5
+    scene, sim = sphere_sim(tmp_path, sphere_cache, "fixed_point", sigma_a=sigma_a, sigma_b=sigma_b, zeta=zeta)
+    sim.stepper.run(1)  # the second step's fixed point starts from the first step's u
+    q = sim.stepper.q()
+    sim.stepper.run(1)
+    u = sim.stepper.velocity()
+    iterations = sim.stepper.diagnostics()["flow_iterations"]
+    inside = sim.inside
+    sim.close()
+    dom = sphere_domain(scene, sphere_cache)
+    h = scene.domain.h
+    full, w, se = numpy_stresses(q, u, h, Table.load())
+    chi = inside[..., None, None]
+    outside_strain = np.abs(se[~inside]).max()
+
+    def residual(stress):
+        ref, _ = dom.solve_stokes(np.ascontiguousarray(tensor_divergence(six(stress), h)))
+        return np.linalg.norm(ref - u) / np.linalg.norm(u)
+
+    converged = residual(chi * (sigma_a * full - 2 * sigma_b * zeta * w + sigma_b * se))
+    print(f"relative residual {converged:.2e}, {iterations} solves in 2 steps, |S:E| outside {outside_strain:.2e}")
+    # the residual is the next increment over ω: below the last one, which met the tolerance
+    assert converged < 1e-8
+    # the relaxation 2/(2 + σ_b/15) contracts by ≤ σ_b/(30 + σ_b) = 1/31 at isotropy: 6 solves to
+    # 1e-8 from the last step's u, 7 from rest (with 1/(1 + σ_b/15), factor 1/16: 7 per step)
+    assert iterations <= 7 + 6
+    assert residual(chi * (sigma_a * full - 2 * sigma_b * zeta * w)) > 1e-3  # σ_b S:E(u) matters
+    assert residual(chi * (sigma_a * full + sigma_b * se)) > 1e-3  # so does −2σ_bζ W
+    assert residual(sigma_a * chi * full - 2 * sigma_b * zeta * w + sigma_b * chi * se) > 1e-3  # W masked
+    assert residual(chi * (sigma_a * full - 2 * sigma_b * zeta * w) + sigma_b * se) > 1e-3  # S:E masked
+
+
+def test_sphere_isotropic_interior_drives_no_flow_with_the_full_model(tmp_path, sphere_cache):
+    """With Q = I/3 inside, W = 0 and χQ has a pure-gradient divergence: no flow, although the
+    exterior holds the anisotropic anchoring, whose W and S_B:E are not zero (masked)."""
+    _, sim = sphere_sim(tmp_path, sphere_cache, "inert", sigma_a=-1.0, sigma_b=1.0, zeta=0.5, perturbation=0.0, nu=0.1)
+    q = sim.stepper.q()
+    assert np.abs(q[0][~sim.inside] - 1 / 3).max() > 0.1  # the exterior is anisotropic
+    sim.stepper.run(1)
+    assert np.abs(sim.stepper.velocity()).max() < 1e-13
+    sim.close()
+
+
+def test_sphere_steric_term_of_the_q_step_is_the_masked_numpy_w(tmp_path, sphere_cache):
+    """One Q step with ζ minus the same step without is 4ζΔt L_H⁻¹[χ W(Q)] with zero boundary
+    values (L_H the anchored screened Poisson solve): the term acts inside and not outside."""
+    from activefiber.closure.table import Table
+
+    zeta, dt, d_t = 0.7, 0.02, 5e-3
+    after = {}
+    for z in (0.0, zeta):
+        scene, sim = sphere_sim(tmp_path, sphere_cache, f"steric{z}", sigma_a=0.0, zeta=z, D_T=d_t, D_R=0.1)
+        q = sim.stepper.q()
+        inside = sim.inside
+        sim.stepper.run(1)
+        after[z] = sim.stepper.q()
+        sim.close()
+    _, w, _ = numpy_stresses(q, np.zeros((3,) + q.shape[1:]), scene.domain.h, Table.load())
+    dom = sphere_domain(scene, sphere_cache)
+    nb = len(dom.markers)
+
+    def predicted(g):
+        return dom.solve_helmholtz(np.ascontiguousarray(4 * zeta * dt * six(g)), d_t * dt, np.zeros((nb, 6)))
+
+    measured = after[zeta] - after[0.0]
+    masked = predicted(inside[..., None, None] * w)
+    scale = np.abs(masked).max()
+    print(f"max |difference| {scale:.3e}, error {np.abs(measured - masked).max() / scale:.2e}")
+    assert scale > 1e-4
+    np.testing.assert_allclose(measured, masked, rtol=0, atol=1e-9 * scale)
+    assert np.abs(measured - predicted(w)).max() > 1e-2 * scale  # W outside would show
+
+
+def test_sphere_full_model_step_is_identical_on_one_and_two_threads(tmp_path, sphere_cache):
+    """The quickstart scene (fiber, β = 0.2) with σ_b = 1, ζ = 0.5: the fixed point's norms are
+    reductions whose order depends on the thread count, but they only decide when to stop."""
+    import activefiber
+
+    data = Scene.builtin("quickstart").to_dict()
+    data["domain"].update(n=16, length=4.0)
+    data["suspension"].update(sigma_b=1.0, zeta=0.5)
+    data["fiber"]["relax_steps"] = 30
+    data["time"].update(steps=6, t_end=0.0)
+    before = activefiber.get_num_threads()
+    states = []
+    try:
+        for threads in (1, 2):
+            activefiber.set_num_threads(threads)
+            data["output"].update(path=str(tmp_path / f"t{threads}.h5"), every=6, fields="none")
+            sim = Simulation(Scene.from_dict(data), cache_dir=sphere_cache).build()
+            x0 = sim.stepper.fiber()
+            sim.stepper.run(6)
+            states.append((sim.stepper.q(), sim.stepper.velocity(), sim.stepper.fiber()))
+            sim.close()
+    finally:
+        activefiber.set_num_threads(before)
+    (q1, u1, x1), (q2, u2, x2) = states
+    assert np.abs(x1 - x0).max() > 1e-6 and np.abs(u1).max() > 1e-4
+    assert np.array_equal(q1, q2) and np.array_equal(u1, u2) and np.array_equal(x1, x2)

@@ -134,11 +134,12 @@ PERIODIC_FIBER = {"fiber": {"enabled": True, "length": 3.0, "relax_steps": 0},
                   "suspension": {"beta": 0.2}, "time": {"dt": 0.002}}
 # with the constraint stress the carried state is the last velocity (the fixed point's start)
 FULL_MODEL = PERIODIC_FIBER | {"suspension": {"beta": 0.2, "sigma_b": 0.5, "zeta": 0.5}}
+SPHERE_FULL_MODEL = {"suspension": {"sigma_b": 0.5, "zeta": 0.5}}
 
 
 @pytest.mark.parametrize("name, sections", [("quickstart", {}), ("quickstart", {"time": {"fiber_scheme": "implicit"}}),
                                             ("periodic-suspension", {}), ("periodic-suspension", PERIODIC_FIBER),
-                                            ("periodic-suspension", FULL_MODEL)])
+                                            ("periodic-suspension", FULL_MODEL), ("quickstart", SPHERE_FULL_MODEL)])
 def test_resume_equals_an_uninterrupted_run(tmp_path, name, sections):
     def scene(path, steps):
         s = tiny(name, tmp_path, steps=steps, **sections)

@@ -91,8 +91,8 @@ class Suspension:
     perturbation   amplitude of the random traceless perturbation of the isotropic initial Q, in [0, 0.1]
     seed           seed of that perturbation, integer >= 0
     tangent_field  "vector" (the paper's pi r_h^2 S[tau ds]) or "tensor" (head-tail symmetric S[tau tau ds])
-    sigma_b        particle constraint stress sigma_b S_B(Q):E, >= 0 (0: the paper's dilute model; periodic only)
-    zeta           steric (Maier-Saupe) alignment 4 zeta (Q.Q - S_B(Q):Q), >= 0 (periodic only)
+    sigma_b        particle constraint stress sigma_b S_B(Q):E, >= 0 (0: the paper's dilute model; inside the sphere only)
+    zeta           steric (Maier-Saupe) alignment 4 zeta (Q.Q - S_B(Q):Q), >= 0 (its stress inside the sphere only)
     """
 
     enabled: bool = _spec(True, "true or false")
@@ -422,12 +422,6 @@ class Scene:
                 problems.append(("domain.length", d.length,
                                  f"the sphere of radius {d.radius} with its markers ({-d.marker_inset:g}h outside), the "
                                  f"kernel support ({support}h) needs a box side larger than {need:.4g}"))
-        if d.kind == "sphere" and self.suspension.enabled:
-            for name in ("sigma_b", "zeta"):
-                value = getattr(self.suspension, name)
-                if valid(f"suspension.{name}") and value != 0:
-                    problems.append((f"suspension.{name}", value, "is implemented in a periodic box only; "
-                                     "allowed: 0 in a sphere scene (or domain.kind = \"periodic\")"))
         if not self.suspension.enabled and not self.fiber.enabled and self.tracers.count == 0:
             problems.append((None, None, "the scene has no suspension, no fiber and no tracers: nothing to simulate"))
         if self.fiber.enabled and self.fiber.length == 0 and self.fiber.phi <= 0:

@@ -78,9 +78,6 @@ impl StepConfig {
         if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.imposed_tangent.is_some()) {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
-        if matches!(domain, DomainConfig::Sphere { .. }) && suspension.as_ref().is_some_and(|s| s.params.sigma_b != 0.0 || s.params.zeta != 0.0) {
-            return Err(EngineError::Conflict(crate::stepper::SPHERE_MODEL));
-        }
         let mut factors = Vec::new();
         let sphere = match &domain {
             DomainConfig::Periodic => None,

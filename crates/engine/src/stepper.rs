@@ -2,7 +2,8 @@
 //! (docs/model.md §2.5):
 //!
 //! 1. fiber: Q at the segment midpoints, forces `F^n` spread to the faces, tangent field `T^n`;
-//! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip);
+//! 2. flow: `u^n` from `σ_a ∇·(χ Q^n) + S[F^n]` (periodic or with no slip; with σ_b, ζ the
+//!    stresses of [`crate::constraint`], χ-masked alike);
 //! 3. fiber and tracers: `X^{n+1} = X^n + Δt S*[u^n](X^n)` (the fiber optionally linearly
 //!    implicit in its own elastic force, [`crate::FiberScheme`]);
 //! 4. Q: `(I - κΔ) Q^{n+1} (+ B Λ) = H^n` with the closure contracted once per point.
@@ -70,13 +71,10 @@ impl Suspension {
                 return Err(EngineError::Parameter { name, value: value.to_string(), allowed: "a finite number >= 0" });
             }
         }
-        if solver.inside().is_some() && (params.sigma_b != 0.0 || params.zeta != 0.0) {
-            return Err(EngineError::Conflict(SPHERE_MODEL));
-        }
         let z6 = || vec![0.0; 6 * size];
         let w = if params.zeta != 0.0 { z6() } else { Vec::new() };
         let stress = if params.sigma_b * params.zeta != 0.0 { z6() } else { Vec::new() };
-        let constraint = (params.sigma_b != 0.0).then(|| ConstraintFlow::new(grid, params.sigma_b));
+        let constraint = (params.sigma_b != 0.0).then(|| ConstraintFlow::new(grid, params.sigma_b, solver.inside()));
         Ok(Suspension { params, closure, solver, q, masked: z6(), grad_u: vec![0.0; 9 * size], adv: z6(), a: z6(), sa: z6(), h: z6(), t: z6(), t_imposed: false, work: vec![0.0; 3 * size], w, stress, constraint })
     }
 
@@ -96,9 +94,6 @@ impl Suspension {
         Ok(())
     }
 }
-
-/// Why a sphere scene refuses the full model.
-pub(crate) const SPHERE_MODEL: &str = "suspension.sigma_b and suspension.zeta must be 0 in a sphere scene: the constraint stress and steric alignment are implemented in a periodic box only";
 
 /// One scene's time stepper, built from the components the scene uses.
 pub struct Stepper {
@@ -327,17 +322,16 @@ impl Stepper {
                     }
                 }
                 Some(s) if s.params.drives_flow() => timers.time(Phase::Pointwise, || {
-                    let src: &[f64] = match s.solver.inside() {
-                        Some(inside) => {
-                            mask(&s.q, inside, &mut s.masked);
-                            &s.masked
-                        }
-                        None if !s.stress.is_empty() => {
-                            active_plus_steric(&s.q, &s.w, &s.params, &mut s.stress);
-                            &s.stress
-                        }
-                        None => &s.q,
-                    };
+                    let mut src: &[f64] = &s.q;
+                    if !s.stress.is_empty() {
+                        active_plus_steric(&s.q, &s.w, &s.params, &mut s.stress);
+                        src = &s.stress;
+                    }
+                    // the sphere's exterior is inert: the stress acts inside only (§2.7)
+                    if let Some(inside) = s.solver.inside() {
+                        mask(src, inside, &mut s.masked);
+                        src = &s.masked;
+                    }
                     let sigma = if s.stress.is_empty() { s.params.sigma_a } else { 1.0 };
                     active_force(&grid, src, sigma, &mut self.force);
                 }),
@@ -353,11 +347,11 @@ impl Stepper {
             let phase = if matches!(flow, Flow::Sphere(_)) { Phase::Constrained } else { Phase::Transforms };
             let (force, u) = (&self.force, &mut self.u);
             let constraint = match self.suspension.as_mut() {
-                Some(Suspension { constraint: Some(c), closure, q, .. }) => Some((c, &**closure, q)),
+                Some(Suspension { constraint: Some(c), closure, q, solver, .. }) => Some((c, &**closure, q, solver.inside())),
                 _ => None,
             };
-            if let Some((c, closure, q)) = constraint {
-                let fp = timers.time(phase, || c.solve(&grid, closure, q, flow, force, u))?;
+            if let Some((c, closure, q, inside)) = constraint {
+                let fp = timers.time(phase, || c.solve(&grid, closure, q, inside, flow, force, u))?;
                 self.flow_iterations += fp.iterations as u64;
                 self.projected += fp.projected as u64;
             } else if formed {
@@ -443,7 +437,7 @@ fn active_plus_steric(q: &[f64], w: &[f64], p: &SuspensionParams, out: &mut [f64
 }
 
 /// `χ Q`: Q inside the fluid region, zero outside.
-fn mask(q: &[f64], inside: &[bool], out: &mut [f64]) {
+pub(crate) fn mask(q: &[f64], inside: &[bool], out: &mut [f64]) {
     let size = inside.len();
     out.par_chunks_mut(size).zip(q.par_chunks(size)).for_each(|(o, qc)| {
         for p in 0..size {

@@ -105,39 +105,39 @@ fn full_model(grid: Grid, with_fiber: bool) -> StepConfig {
     cfg
 }
 
-#[test]
-fn a_run_with_the_constraint_stress_carries_its_velocity_and_resumes_bitwise() {
-    let grid = Grid::new(N, 2.0).unwrap();
-    let (mut full, _) = full_model(grid, true).build().unwrap();
+/// A run of 6 steps equals 3 steps, a new stepper set to the carried state, and 3 more.
+fn resumes_bitwise_from_the_carried_velocity(cfg: impl Fn() -> StepConfig) {
+    let (mut full, _) = cfg().build().unwrap();
     full.run(6).unwrap();
-    let (mut first, _) = full_model(grid, true).build().unwrap();
+    let (mut first, _) = cfg().build().unwrap();
     first.run(3).unwrap();
     let carried = first.carried_state();
     assert_eq!(carried, first.velocity(), "the fixed point's start: the last face velocity");
-    let (mut resumed, _) = full_model(grid, true).build().unwrap();
+    let (mut resumed, _) = cfg().build().unwrap();
     resumed.set_state(3, first.time(), first.q(), first.fiber_points(), None, Some(&carried)).unwrap();
     resumed.run(3).unwrap();
     assert_eq!(resumed.q().unwrap(), full.q().unwrap());
     assert_eq!(resumed.fiber_points(), full.fiber_points());
-    // the iterations are counted, and a default scene reports none
+    // the iterations are counted
     assert!(full.take_flow_iterations().is_some_and(|n| (6..=60).contains(&n)));
+}
+
+#[test]
+fn a_run_with_the_constraint_stress_carries_its_velocity_and_resumes_bitwise() {
+    let grid = Grid::new(N, 2.0).unwrap();
+    resumes_bitwise_from_the_carried_velocity(|| full_model(grid, true));
+    // a default scene reports no iterations
     let (mut dilute, _) = config(grid, -1.0, true, None).build().unwrap();
     dilute.run(1).unwrap();
     assert_eq!(dilute.take_flow_iterations(), None);
 }
 
 #[test]
-fn the_full_model_in_a_sphere_is_refused_before_anything_is_built() {
-    let grid = Grid::new(N, 2.4).unwrap();
-    for (sigma_b, zeta) in [(0.5, 0.0), (0.0, 0.5)] {
+fn the_full_model_in_a_sphere_carries_its_velocity_and_resumes_bitwise() {
+    let grid = Grid::new(N, 4.0).unwrap();
+    resumes_bitwise_from_the_carried_velocity(|| {
         let mut cfg = full_model(grid, false);
-        let p = &mut cfg.suspension.as_mut().unwrap().params;
-        (p.sigma_b, p.zeta) = (sigma_b, zeta);
-        cfg.domain = DomainConfig::Sphere { options: activefiber_sphere::DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: 0.0, tikhonov: 0.0, cache_dir: None }, nu: 0.1 };
-        match cfg.build() {
-            Err(EngineError::Conflict(msg)) => assert!(msg.contains("suspension.sigma_b and suspension.zeta")),
-            Err(e) => panic!("wrong error: {e}"),
-            Ok(_) => panic!("σ_b = {sigma_b}, ζ = {zeta} accepted in a sphere"),
-        }
-    }
+        cfg.domain = DomainConfig::Sphere { options: activefiber_sphere::DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None }, nu: 0.1 };
+        cfg
+    });
 }
