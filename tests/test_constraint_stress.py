@@ -204,10 +204,13 @@ def test_sphere_fixed_point_solves_the_confined_stokes_equation_with_the_masked_
     assert residual(chi * (sigma_a * full - 2 * sigma_b * zeta * w) + sigma_b * se) > 1e-3  # S:E masked
 
 
-def test_sphere_isotropic_interior_drives_no_flow_with_the_full_model(tmp_path, sphere_cache):
+@pytest.mark.parametrize("zeta", [0.0, 0.5])
+def test_sphere_isotropic_interior_drives_no_flow_with_the_full_model(tmp_path, sphere_cache, zeta):
     """With Q = I/3 inside, W = 0 and χQ has a pure-gradient divergence: no flow, although the
-    exterior holds the anisotropic anchoring, whose W and S_B:E are not zero (masked)."""
-    _, sim = sphere_sim(tmp_path, sphere_cache, "inert", sigma_a=-1.0, sigma_b=1.0, zeta=0.5, perturbation=0.0, nu=0.1)
+    exterior holds the anisotropic anchoring, whose W and S_B:E are not zero (masked). The flow is
+    round-off of the solve of that gradient: a fixed point that re-solved it every iteration
+    would not converge (ζ = 0: relative change 3.6e-2 after 10 solves)."""
+    _, sim = sphere_sim(tmp_path, sphere_cache, f"inert{zeta}", sigma_a=-1.0, sigma_b=1.0, zeta=zeta, perturbation=0.0, nu=0.1)
     q = sim.stepper.q()
     assert np.abs(q[0][~sim.inside] - 1 / 3).max() > 0.1  # the exterior is anisotropic
     sim.stepper.run(1)
@@ -244,30 +247,3 @@ def test_sphere_steric_term_of_the_q_step_is_the_masked_numpy_w(tmp_path, sphere
     np.testing.assert_allclose(measured, masked, rtol=0, atol=1e-9 * scale)
     assert np.abs(measured - predicted(w)).max() > 1e-2 * scale  # W outside would show
 
-
-def test_sphere_full_model_step_is_identical_on_one_and_two_threads(tmp_path, sphere_cache):
-    """The quickstart scene (fiber, β = 0.2) with σ_b = 1, ζ = 0.5: the fixed point's norms are
-    reductions whose order depends on the thread count, but they only decide when to stop."""
-    import activefiber
-
-    data = Scene.builtin("quickstart").to_dict()
-    data["domain"].update(n=16, length=4.0)
-    data["suspension"].update(sigma_b=1.0, zeta=0.5)
-    data["fiber"]["relax_steps"] = 30
-    data["time"].update(steps=6, t_end=0.0)
-    before = activefiber.get_num_threads()
-    states = []
-    try:
-        for threads in (1, 2):
-            activefiber.set_num_threads(threads)
-            data["output"].update(path=str(tmp_path / f"t{threads}.h5"), every=6, fields="none")
-            sim = Simulation(Scene.from_dict(data), cache_dir=sphere_cache).build()
-            x0 = sim.stepper.fiber()
-            sim.stepper.run(6)
-            states.append((sim.stepper.q(), sim.stepper.velocity(), sim.stepper.fiber()))
-            sim.close()
-    finally:
-        activefiber.set_num_threads(before)
-    (q1, u1, x1), (q2, u2, x2) = states
-    assert np.abs(x1 - x0).max() > 1e-6 and np.abs(u1).max() > 1e-4
-    assert np.array_equal(q1, q2) and np.array_equal(u1, u2) and np.array_equal(x1, x2)

@@ -326,6 +326,24 @@ def test_example_scenes_validate_and_run_shrunk(path, tmp_path):
         assert np.all(np.isfinite(run.diagnostic("order_mean")))
 
 
+def final_states_on_one_and_two_threads(data, tmp_path, cache_dir=False):
+    """Run the scene ``data`` (a dict) on one thread, then on two: the final fiber and Q of each,
+    and how far the fiber moved."""
+    before = activefiber.get_num_threads()
+    states = []
+    try:
+        for threads in (1, 2):
+            activefiber.set_num_threads(threads)
+            data["output"].update(path=str(tmp_path / f"t{threads}.h5"), every=6, fields="full")
+            path = Simulation(Scene.from_dict(data), cache_dir=cache_dir).run()
+            with open_run(path) as run:
+                moved = np.abs(run.fiber[-1] - run.fiber[0]).max()
+                states.append((run.fiber[-1], run.field("Q")[-1], moved))
+    finally:
+        activefiber.set_num_threads(before)
+    return states
+
+
 @pytest.mark.parametrize("scheme", ["explicit", "implicit"])
 def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path, scheme):
     # the example periodic fiber scene: active force from the Q spectra plus the spread fiber
@@ -335,20 +353,18 @@ def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path, sch
     data["time"]["fiber_scheme"] = scheme
     data["time"].update(steps=6, t_end=0.0)
     data["fiber"]["relax_steps"] = 30
-    before = activefiber.get_num_threads()
-    states = []
-    try:
-        for threads in (1, 2):
-            activefiber.set_num_threads(threads)
-            data["output"].update(path=str(tmp_path / f"t{threads}.h5"), every=6, fields="full")
-            path = Simulation(Scene.from_dict(data), cache_dir=False).run()
-            with open_run(path) as run:
-                moved = np.abs(run.fiber[-1] - run.fiber[0]).max()
-                states.append((run.fiber[-1], run.field("Q")[-1], moved))
-    finally:
-        activefiber.set_num_threads(before)
-    (x1, q1, moved), (x2, q2, _) = states
+    (x1, q1, moved), (x2, q2, _) = final_states_on_one_and_two_threads(data, tmp_path)
     assert moved > 1e-6 and np.abs(q1 - q1.mean(axis=(1, 2, 3), keepdims=True)).max() > 1e-4
+    assert np.array_equal(x1, x2) and np.array_equal(q1, q2)
+
+
+def test_sphere_full_model_step_is_identical_on_one_and_two_threads(tmp_path):
+    # the quickstart scene (fiber, β = 0.2) with σ_b = 1, ζ = 0.5: the constraint stress's fixed
+    # point around the no-slip solve; its norms are reductions whose order depends on the thread
+    # count, but they only decide when to stop
+    data = tiny("quickstart", tmp_path, suspension={"sigma_b": 1.0, "zeta": 0.5}, fiber={"relax_steps": 30}).to_dict()
+    (x1, q1, moved), (x2, q2, _) = final_states_on_one_and_two_threads(data, tmp_path, tmp_path / "cache")
+    assert moved > 1e-6
     assert np.array_equal(x1, x2) and np.array_equal(q1, q2)
 
 

@@ -16,8 +16,7 @@
 //! `1 − ω(1 + λ σ_b/15)` with λ ∈ [0, 1] the share of a mode's dissipation inside the ball (0 for
 //! the exterior flow, which `1/(1 + σ_b/15)` leaves to decay by only `1 − ω`): the relaxation that
 //! minimizes the largest of them over λ ∈ [0, 1] is `ω = 2/(2 + σ_b/15)`, factor
-//! `σ_b/(30 + σ_b)`. Measured (n = 24, perturbation 0.05): 4, 6 and 7 solves per step at
-//! σ_b = 0.1421, 1 and 2, against 5, 7 and 9 with `1/(1 + σ_b/15)`.
+//! `σ_b/(30 + σ_b)` (fewer solves than `1/(1 + σ_b/15)`: CHANGELOG.md, fifth session).
 
 use crate::domain::Flow;
 use crate::qrhs::sym_index;
