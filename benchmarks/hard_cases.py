@@ -123,7 +123,7 @@ def run_case(name, scene, prepare=None, every=100):
                     worst[key] = pick(worst[key], inv[key])
             worst["s_mean"] = inv.get("s_mean", np.nan)
     except NumericalError as e:
-        outcome = f"stopped: {e}"
+        outcome = "stopped: " + str(e).replace("|", "\\|")
     wall = time.perf_counter() - t0
     steps = sim.stepper.step
     sim.writer.close()
@@ -150,6 +150,8 @@ def cases(quick: bool):
             yield (f"{scheme}, dt = 0.9 × scene limit = {dt:.4g}, n = {n}",
                    sphere_scene(n=n, length=length, dt=dt, steps=k, time={"fiber_scheme": scheme, "dt": dt, "steps": k}), None)
     yield f"periodic n = 16 with a fiber, {long} steps of dt = 0.02", periodic_scene(steps=long), None
+    yield (f"periodic n = 16 with a fiber of K = 100, {long} steps of dt = 0.02",
+           periodic_scene(steps=long, fiber={"enabled": True, "length": 3.0, "relax_steps": 200, "K": 100.0}), None)
     yield (f"sphere n = 24, {long} steps of dt = 0.05 (implicit)",
            sphere_scene(n=24, length=3.0, dt=0.05, steps=long, time={"fiber_scheme": "implicit"}), None)
 
@@ -166,8 +168,8 @@ def main():
         rows.append(run_case(name, scene, prepare))
         print(rows[-1], flush=True)
     text = header("Hard cases: invariants held or a clean stop", __doc__.split("\n\n")[1]) + "\n" + table(
-        ["case", "steps", "outcome", "max |tr Q - 1|", "min eig Q", "mean s (last)", "max stretch",
-         "max |X|/R", "closure projections", "wall (s)"], rows)
+        ["case", "steps", "outcome", "max abs(tr Q - 1)", "min eig Q", "mean s (last)", "max stretch",
+         "max abs(X)/R", "closure projections", "wall (s)"], rows)
     write("hard_cases_quick" if args.quick else "hard_cases", text)
 
 
