@@ -16,7 +16,7 @@
 //! `1 − ω(1 + λ σ_b/15)` with λ ∈ [0, 1] the share of a mode's dissipation inside the ball (0 for
 //! the exterior flow, which `1/(1 + σ_b/15)` leaves to decay by only `1 − ω`): the relaxation that
 //! minimizes the largest of them over λ ∈ [0, 1] is `ω = 2/(2 + σ_b/15)`, factor
-//! `σ_b/(30 + σ_b)` (fewer solves than `1/(1 + σ_b/15)`: CHANGELOG.md, fifth session).
+//! `σ_b/(30 + σ_b)`, where `1/(1 + σ_b/15)` leaves the exterior flow a factor `σ_b/(15 + σ_b)`.
 
 use crate::domain::Flow;
 use crate::qrhs::sym_index;
