@@ -175,3 +175,16 @@ def test_nematic_order_of_several_fibers_never_counts_a_segment_joining_two():
     assert seg == an.fiber_nematic(x, centre, 0.25)["count"][0] - 1
     with pytest.raises(ValueError, match="offsets"):
         an.fiber_nematic(x, centre, 0.25, offsets=[0, 13, 40])
+
+
+@pytest.mark.parametrize("offsets", [[0, 5], [0, -3, 22], [0, 11.5, 22], [0, 2**70, 22], [0, True, 22],
+                                     [1, 11, 22], [0, 12, 11, 22], [0, 1, 22]])
+def test_bad_offsets_are_refused_naming_them_before_any_work(offsets):
+    params = fib.FiberParams(E=1e-4, K=10.0, beta=0.0, ds=0.02)
+    x, _ = fib.random_conformations([10, 10], params.ds, 0.4, 1)
+    for call in (lambda: fib.relax(x, params, 0.4, offsets=offsets),
+                 lambda: fib.min_nonneighbour_distance(x, 0.1, offsets),
+                 lambda: an.persistence_length(x, 3, offsets=offsets),
+                 lambda: an.fiber_nematic(x, [[0.0, 0.0, 0.0]], 0.2, offsets=offsets)):
+        with pytest.raises(ValueError, match=r"offsets = .* is not allowed; expected increasing integers \[0, \.\.\., 22\]"):
+            call()

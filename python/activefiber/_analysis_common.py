@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._arrays import fiber_offsets
+
 
 def _points(a, name: str, min_points: int = 1) -> np.ndarray:
     x = np.asarray(a, dtype=np.float64)
@@ -29,22 +31,11 @@ def _tangents(x: np.ndarray, name: str):
     return seg / length[:, None], length, 0.5 * (x[1:] + x[:-1])
 
 
-def _offsets(offsets, n: int) -> np.ndarray:
-    """Checked fiber offsets ``[0, o_1, ..., n]`` (``None``: one fiber of all ``n`` points)."""
-    if offsets is None:
-        return np.array([0, n])
-    o = np.asarray(offsets)
-    if o.ndim != 1 or len(o) < 2 or o.dtype.kind not in "iu" or o[0] != 0 or o[-1] != n or (np.diff(o) < 2).any():
-        raise ValueError(f"offsets = {offsets!r}; expected increasing integers [0, ..., {n}] "
-                         "(fiber c at points offsets[c] .. offsets[c + 1], at least 2 points each)")
-    return o
-
-
 def split_fibers(X, offsets=None) -> list[np.ndarray]:
     """The points of each fiber of ``X`` (N, 3), fiber ``c`` at ``offsets[c] .. offsets[c + 1]``
     (a run file's ``Run.fiber_offsets``; ``None``: ``X`` is one fiber)."""
     x = np.asarray(X)
-    o = _offsets(offsets, len(x))
+    o = fiber_offsets(offsets, len(x), min_points=2)
     return [x[a:b] for a, b in zip(o[:-1], o[1:])]
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _engine
+from ._arrays import fiber_offsets
 from .tensors import to_sym6
 
 #: Default fiber spacing as a fraction of the grid spacing h (IB markers at h/2 do not leak).
@@ -330,7 +331,7 @@ def relax(X, params, radius: float = 1.0, Q_mid=None, offsets=None, **options):
     if unknown:
         raise ValueError(f"relax: options {sorted(unknown)} are not allowed; expected {sorted(set(opts) - {'radius'})}")
     opts.update({k: v for k, v in options.items() if v is not None})
-    offsets = None if offsets is None else [int(o) for o in offsets]
+    offsets = None if offsets is None else [int(o) for o in fiber_offsets(offsets, X.shape[0], min_points=3)]
     segments = X.shape[0] - (1 if offsets is None else len(offsets) - 1)
     Xr, rep = _engine.fiber_relax(
         X, _q_mid(Q_mid, segments), p.E, p.K, p.beta, p.ds, float(opts["radius"]),
@@ -350,8 +351,9 @@ def min_nonneighbour_distance(X, cutoff: float, offsets=None):
     """Smallest distance between points closer than ``cutoff`` that are not neighbours along one
     fiber (``|i - j| >= 2`` within a fiber; any two points of different fibers, with ``offsets``
     as in :func:`relax`), else ``None``."""
-    offsets = None if offsets is None else [int(o) for o in offsets]
-    return _engine.fiber_min_nonneighbour_distance(_points(X), float(cutoff), offsets)
+    X = _points(X)
+    offsets = None if offsets is None else [int(o) for o in fiber_offsets(offsets, X.shape[0], min_points=3)]
+    return _engine.fiber_min_nonneighbour_distance(X, float(cutoff), offsets)
 
 
 def fiber_length(phi: float, r_h: float, radius: float = 1.0) -> float:
