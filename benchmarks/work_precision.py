@@ -122,7 +122,8 @@ def main():
 
 
 def long_runs(paths) -> str:
-    """Markdown table of the ladder observables per (scheme, dt) and β, against the explicit runs."""
+    """Markdown table of the ladder observables per (scheme, dt) and β, against the explicit runs
+    with a seed spread."""
     from activefiber.output import open_run
     from activefiber.reproduce import _metrics
 
@@ -137,7 +138,9 @@ def long_runs(paths) -> str:
             groups.setdefault(key, {}).setdefault(beta, []).append(values)
             wall = np.nansum(run.diagnostic("seconds_per_step") * np.r_[0, np.diff(run.steps)])
             walls.setdefault(key, []).append(wall)
-    explicit = [k for k in groups if k[0] == "explicit"]
+    # the reference: the explicit group with the most runs (a seed spread), then the largest dt
+    explicit = sorted((k for k in groups if k[0] == "explicit"),
+                      key=lambda k: (-sum(len(v) for v in groups[k].values()), -k[1]))
     ref = groups[explicit[0]] if explicit else {}
     keys = sorted(groups, key=lambda k: (k[0] != "explicit", k[1]))
     lines = ["| scheme, dt | wall per run (s) |", "|---|---:|"]
