@@ -188,3 +188,21 @@ def test_bad_offsets_are_refused_naming_them_before_any_work(offsets):
                  lambda: an.fiber_nematic(x, [[0.0, 0.0, 0.0]], 0.2, offsets=offsets)):
         with pytest.raises(ValueError, match=r"offsets = .* is not allowed; expected increasing integers \[0, \.\.\., 22\]"):
             call()
+
+
+def test_several_fibers_step_identically_on_one_and_two_threads(tmp_path):
+    import activefiber
+
+    before = activefiber.get_num_threads()
+    finals = []
+    try:
+        for threads in (1, 2):
+            activefiber.set_num_threads(threads)
+            s = scene(tmp_path, name=f"t{threads}", time={"steps": 6, "fiber_scheme": "implicit"}, fiber={"count": 4})
+            with open_run(Simulation(s, cache_dir=tmp_path / "cache").run()) as run:
+                finals.append(run.fiber[-1])
+                moved = np.abs(run.fiber[-1] - run.fiber[0]).max()
+    finally:
+        activefiber.set_num_threads(before)
+    assert moved > 1e-6
+    np.testing.assert_array_equal(finals[0], finals[1])
