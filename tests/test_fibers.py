@@ -206,3 +206,14 @@ def test_several_fibers_step_identically_on_one_and_two_threads(tmp_path):
         activefiber.set_num_threads(before)
     assert moved > 1e-6
     np.testing.assert_array_equal(finals[0], finals[1])
+
+
+def test_a_sweep_over_the_number_of_fibers_and_their_lengths_expands_and_validates(tmp_path):
+    from activefiber.sweep import Sweep
+
+    sweep = Sweep.from_dict({"base": "chromosomes", "mode": "zip",
+                             "parameters": {"fiber.count": [1, 2], "fiber.lengths": [[2.0], [1.0, 3.0]]}})
+    scenes = [sweep.scene(p, tmp_path) for p in sweep.points]
+    assert [s.fiber_lengths() for s in scenes] == [[2.0], [1.0, 3.0]]
+    with pytest.raises(SceneError, match="fiber.lengths"):
+        Sweep.from_dict({"base": "chromosomes", "parameters": {"fiber.lengths": [[1.0, 2.0]]}})
