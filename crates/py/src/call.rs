@@ -28,7 +28,8 @@ fn finish<T, E: ToPyErr>(out: std::thread::Result<Result<T, E>>) -> PyResult<T> 
 /// As [`detached`], for calls that may form the sphere's matrices (minutes at n = 64): while `f`
 /// runs, the calling thread checks for Ctrl-C every 50 ms; on one it asks the formation to stop
 /// (`activefiber_sphere::interrupt`), waits for `f` to return, and raises the KeyboardInterrupt.
-/// Nothing is cached from an interrupted formation.
+/// Nothing is cached from an interrupted formation. The worker signals its end, so a short call
+/// (a solve with the factors formed) returns at once rather than at the next 50 ms check.
 pub fn detached_interruptible<T, E, F>(py: Python<'_>, f: F) -> PyResult<T>
 where
     T: Send,
@@ -40,10 +41,15 @@ where
     interrupt::clear();
     let (out, signal) = py.detach(move || {
         std::thread::scope(|scope| {
-            let worker = scope.spawn(move || catch_unwind(AssertUnwindSafe(|| pool.install(f))));
+            use std::sync::mpsc::{channel, RecvTimeoutError};
+            let (done, finished) = channel::<()>();
+            let worker = scope.spawn(move || {
+                let out = catch_unwind(AssertUnwindSafe(|| pool.install(f)));
+                let _ = done.send(());
+                out
+            });
             let mut signal = None;
-            while !worker.is_finished() {
-                std::thread::sleep(std::time::Duration::from_millis(50));
+            while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(std::time::Duration::from_millis(50)) {
                 if signal.is_none() {
                     if let Err(e) = Python::attach(|py| py.check_signals()) {
                         interrupt::request();
