@@ -12,8 +12,8 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def median_time(f, repeats: int = 5, warmup: int = 1) -> float:
-    """Median wall time of ``f()`` over ``repeats`` calls after ``warmup`` calls."""
+def wall_times(f, repeats: int = 5, warmup: int = 1) -> list[float]:
+    """Wall times of ``repeats`` calls of ``f()`` after ``warmup`` calls, sorted."""
     for _ in range(warmup):
         f()
     times = []
@@ -21,8 +21,19 @@ def median_time(f, repeats: int = 5, warmup: int = 1) -> float:
         t0 = time.perf_counter()
         f()
         times.append(time.perf_counter() - t0)
-    times.sort()
+    return sorted(times)
+
+
+def median_time(f, repeats: int = 5, warmup: int = 1) -> float:
+    """Median wall time of ``f()`` over ``repeats`` calls after ``warmup`` calls."""
+    times = wall_times(f, repeats, warmup)
     return times[len(times) // 2]
+
+
+def best_time(f, repeats: int = 5, warmup: int = 1) -> float:
+    """Shortest wall time of ``f()`` over ``repeats`` calls after ``warmup`` calls (on a shared
+    machine the least disturbed call)."""
+    return wall_times(f, repeats, warmup)[0]
 
 
 def cpu_model() -> str:

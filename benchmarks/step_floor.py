@@ -27,17 +27,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from _common import header, table, write
-
-
-def best(f, repeats=5):
-    f()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from _common import best_time as best, header, table, write
 
 
 def read_bandwidth(threads: int) -> float:
