@@ -75,6 +75,12 @@ def test_dt_limit_follows_the_fiber_scheme():
         Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * implicit, "fiber_scheme": "implicit"}})
     with pytest.raises(SceneError, match="time.fiber_scheme = 'crank'.*explicit, implicit"):
         Scene.from_dict({"time": {"fiber_scheme": "crank"}})
+    # adaptive: the ladder's smallest step must be stable, the largest need not be
+    grid = {"n": 64, "length": 2.4}
+    ok = Scene.from_dict({"domain": grid, "time": {"dt": 7 * explicit, "adaptive": True, "adaptive_levels": 4}})
+    assert ok.time.dt > ok.fiber_dt_limit()
+    with pytest.raises(SceneError, match=r"time.dt = .*smallest adaptive step dt/2\^2 = .*explicit fiber stability limit.*adaptive_levels"):
+        Scene.from_dict({"domain": grid, "time": {"dt": 4.5 * explicit, "adaptive": True, "adaptive_levels": 3}})
 
 
 def test_wrong_types_are_named():

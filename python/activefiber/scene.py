@@ -160,11 +160,19 @@ class Time:
     """Time stepping (first-order IMEX).
 
     dt                 time step, > 0 (default 0.005, the paper scenes' value); refused beyond the fiber scheme's limit unless allowed
+                       (adaptive: the largest step; its smallest, dt/2^(adaptive_levels-1), must be within the limit)
     steps              number of steps, integer >= 1; ignored when t_end > 0
     t_end              final time (0: use steps), >= 0
     allow_unstable_dt  run with a dt beyond the fiber stability limit
     fiber_scheme       "explicit" (forward Euler) or "implicit" (linearly implicit in the fiber's own
                        elastic force through a local self-mobility; stable at larger dt, docs/fiber.md)
+    adaptive           step adaptively: dt is then the largest step, each step of dt is made of
+                       substeps dt/2^k (k < adaptive_levels), each accepted or undone and halved by
+                       the two controls below (docs/time.md)
+    adaptive_levels    number of step sizes dt, dt/2, ..., integer 1..8 (the sphere forms one Q
+                       factor per level)
+    cfl                largest max|u| dt/h of a substep, > 0
+    max_dstretch       largest change of a fiber segment's stretch in a substep, > 0
     """
 
     dt: float = _spec(0.005, "> 0", _positive)
@@ -172,6 +180,10 @@ class Time:
     t_end: float = _spec(0.0, ">= 0 (0: use steps)", _nonneg)
     allow_unstable_dt: bool = _spec(False, "true or false")
     fiber_scheme: str = _spec("explicit", "explicit or implicit", choices=("explicit", "implicit"))
+    adaptive: bool = _spec(False, "true or false")
+    adaptive_levels: int = _spec(4, "integer from 1 to 8", lambda v: 1 <= v <= 8)
+    cfl: float = _spec(0.5, "> 0", _positive)
+    max_dstretch: float = _spec(0.001, "> 0", _positive)
 
     def total_steps(self) -> int:
         return max(1, round(self.t_end / self.dt)) if self.t_end > 0 else self.steps
@@ -386,7 +398,8 @@ class Scene:
         matrices = 0.0
         if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset"):
             # n and the spacing (in h) set the marker count together: blame the spacing if lowered
-            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h)
+            levels = self.time.adaptive_levels if self.time.adaptive and valid("time.adaptive_levels") else 1
+            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h, levels)
             key = "domain.marker_spacing" if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else "domain.n"
             value, grid = parts.get(key, (d.marker_spacing, 0.0))
             parts[key] = (value, grid + matrices)
@@ -462,17 +475,24 @@ class Scene:
             problems.append(("fiber.lengths", list(f.lengths), f"gives {len(f.lengths)} lengths for fiber.count = {f.count}; "
                              "allowed: one length per fiber, or an empty list"))
         problems += self._size_problems(valid)
-        if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt", "time.fiber_scheme"):
+        if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt", "time.fiber_scheme",
+                     "time.adaptive_levels"):
             return problems
         limit = self.fiber_dt_limit()
-        if self.time.dt >= limit and not self.time.allow_unstable_dt:
+        # an adaptive step needs a stable step on its ladder, the smallest: the stretch control
+        # undoes the growing steps above it (docs/time.md)
+        smallest = self.time.dt / 2 ** (self.time.adaptive_levels - 1) if self.time.adaptive else self.time.dt
+        if smallest >= limit and not self.time.allow_unstable_dt:
             scheme = self.time.fiber_scheme
             c_k, c_e = _engine.FIBER_DT_CONSTANTS[scheme]
             hint = " or time.fiber_scheme = \"implicit\"" if scheme == "explicit" else ""
+            what = (f"gives a smallest adaptive step dt/2^{self.time.adaptive_levels - 1} = {smallest:.4g}, "
+                    if self.time.adaptive else "")
+            more = ", raise time.adaptive_levels" if self.time.adaptive else ""
             problems.append(("time.dt", self.time.dt,
-                             f"beyond the {scheme} fiber stability limit {limit:.4g} "
+                             f"{what}beyond the {scheme} fiber stability limit {limit:.4g} "
                              f"(min of {c_k:g} h²/K and {c_e:g} h⁴/E at h = {self.domain.h:.4g}); "
-                             f"lower dt{hint}, or set time.allow_unstable_dt = true"))
+                             f"lower dt{hint}{more}, or set time.allow_unstable_dt = true"))
         return problems
 
     def validate(self) -> "Scene":

@@ -29,6 +29,10 @@ DIAGNOSTICS_FIBER = ("fiber_energy", "fiber_bending", "fiber_stretching", "fiber
                      "stretch_max", "stretch_mean", "stretch_min")
 DIAGNOSTICS_ALWAYS = ("max_u", "closure_projections", "seconds_per_step")
 DIAGNOSTICS_SUSPENSION = ("order_mean", "order_max")
+#: with ``time.adaptive``: the next substep's dt, the smallest accepted dt since the last frame,
+#: and the substeps accepted, rejected, and accepted at the smallest step over a tolerance
+#: since the last frame
+DIAGNOSTICS_ADAPTIVE = ("dt", "dt_min", "substeps", "rejected_steps", "forced_steps")
 PHASES = ("transforms", "closure", "spreading", "constrained", "fiber", "pointwise")
 
 
@@ -104,7 +108,8 @@ class Checkpointer(Handler):
 @dataclass
 class Progress(Handler):
     """Progress every ``every`` steps: a live ``tqdm`` bar on a terminal (steps, rate, time
-    left, the current t and the fiber's largest stretch), one plain line per call otherwise
+    left, the current t, the fiber's largest stretch and an adaptive run's current step), one
+    plain line per call otherwise
     (a log file, a pipe)."""
 
     stream: object = field(default=sys.stderr)
@@ -116,6 +121,8 @@ class Progress(Handler):
         out = {"t": f"{sim.time:.4g}"}
         if sim.last_diagnostics.get("stretch_max") is not None:
             out["max stretch"] = f"{sim.last_diagnostics['stretch_max']:.4f}"
+        if sim.last_diagnostics.get("dt") is not None:
+            out["dt"] = f"{sim.last_diagnostics['dt']:.3g}"
         return out
 
     def __call__(self, sim):
@@ -260,7 +267,8 @@ class Simulation:
             fields = {"u_mid": (3, n, n)} | ({"Q_mid": (6, n, n)} if q0 is not None else {})
         diags = list(DIAGNOSTICS_ALWAYS) + (list(DIAGNOSTICS_FIBER) if fiber is not None else []) \
             + (list(DIAGNOSTICS_SUSPENSION) if q0 is not None else []) \
-            + (["flow_iterations"] if q0 is not None and self.scene.suspension.sigma_b != 0 else [])
+            + (["flow_iterations"] if q0 is not None and self.scene.suspension.sigma_b != 0 else []) \
+            + (list(DIAGNOSTICS_ADAPTIVE) if self.scene.time.adaptive else [])
         state = {}
         if q0 is not None:
             state["q"] = (q0.shape, "f8")

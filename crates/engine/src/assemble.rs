@@ -9,7 +9,7 @@
 
 use crate::domain::{Flow, QSolver, SphereData};
 use crate::lagrangian::{Fiber, Mover, TangentField};
-use crate::{Closure, EngineError, Stepper, Suspension, SuspensionParams};
+use crate::{AdaptiveConfig, Closure, EngineError, Stepper, Suspension, SuspensionParams};
 use activefiber_fiber::{Chains, FiberParams, FiberScheme};
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
 use activefiber_ib::Kernel;
@@ -55,7 +55,13 @@ pub struct StepConfig {
     pub fiber: Option<FiberConfig>,
     /// Passive tracer points (`3 T`).
     pub tracers: Option<Vec<f64>>,
+    /// Step adaptively with `dt` the largest step ([`crate::adaptive`]); `None`: fixed `dt`.
+    pub adaptive: Option<AdaptiveConfig>,
 }
+
+/// Names of the sphere's Q factors in [`BuiltFactor::operator`], one per level of the step
+/// ladder (level 0 is the fixed step's).
+const HELMHOLTZ_LEVELS: [&str; crate::MAX_LEVELS] = ["helmholtz", "helmholtz_dt/2", "helmholtz_dt/4", "helmholtz_dt/8", "helmholtz_dt/16", "helmholtz_dt/32", "helmholtz_dt/64", "helmholtz_dt/128"];
 
 /// A sphere factor the build formed or loaded: which operator, and how.
 pub struct BuiltFactor {
@@ -73,9 +79,13 @@ impl StepConfig {
     /// mobility matrices are formed and factored here); returns the factors' details.
     pub fn build(self) -> Result<(Stepper, Vec<BuiltFactor>), EngineError> {
         let needs_flow = self.needs_flow();
-        let StepConfig { grid, dt, kernel, domain, suspension, fiber, tracers } = self;
+        let StepConfig { grid, dt, kernel, domain, suspension, fiber, tracers, adaptive } = self;
         // the checks Stepper::new repeats, here before any matrix is formed
         crate::stepper::check_dt(dt)?;
+        if let Some(a) = &adaptive {
+            a.validate()?;
+        }
+        let levels = adaptive.map_or(1, |a| a.levels);
         if fiber.is_some() && suspension.as_ref().is_some_and(|s| s.imposed_tangent.is_some()) {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
@@ -103,14 +113,19 @@ impl StepConfig {
                 if q0.len() != 6 * grid.size() {
                     return Err(EngineError::Length { name: "Q", got: q0.len(), expected: 6 * grid.size(), what: "6 components of n³ centres" });
                 }
-                let kappa = params.d_t * dt;
+                let kappa = |level: usize| params.d_t * adaptive.map_or(dt, |a| a.dt(dt, level));
                 let solver = match &sphere {
-                    None => QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa },
+                    None => QSolver::periodic(HelmholtzSolver::new(grid), kappa(0)),
                     Some(sp) => {
-                        let factor = sp.factor(grid, kernel, Operator::Helmholtz { kappa }, "helmholtz", &mut factors)?;
+                        let mut solvers = Vec::with_capacity(levels);
+                        for (level, name) in HELMHOLTZ_LEVELS.iter().enumerate().take(levels) {
+                            let op = Operator::Helmholtz { kappa: kappa(level) };
+                            let factor = sp.factor(grid, kernel, op, name, &mut factors)?;
+                            solvers.push(ConstrainedHelmholtz::new(grid, kernel, &sp.markers, kappa(level), factor)?);
+                        }
                         let data = SphereData::new(&grid, sp.options.radius, sp.nu, &sp.markers.normals);
                         data.anchor_exterior(&mut q0);
-                        QSolver::Sphere { solver: Box::new(ConstrainedHelmholtz::new(grid, kernel, &sp.markers, kappa, factor)?), data }
+                        QSolver::sphere(solvers, data)
                     }
                 };
                 let mut s = Suspension::new(&grid, params, closure, solver, q0)?;
@@ -135,7 +150,10 @@ impl StepConfig {
             }
         };
         let tracers = tracers.map(|x| Mover::new(grid, kernel, x)).transpose()?;
-        let stepper = Stepper::new(grid, dt, suspension, flow, fiber, tracers)?;
+        let mut stepper = Stepper::new(grid, dt, suspension, flow, fiber, tracers)?;
+        if let Some(a) = adaptive {
+            stepper.use_adaptive(a)?;
+        }
         Ok((stepper, factors))
     }
 }

@@ -100,13 +100,57 @@ impl Flow {
     }
 }
 
-/// The implicit Q solve `(I - κΔ) Q = H` (with anchoring on the sphere).
+/// The implicit Q solve `(I - κΔ) Q = H` (with anchoring on the sphere), κ = D_T Δt.
+///
+/// With an adaptive step ([`crate::AdaptiveConfig`]) Δt takes the values Δt_max / 2^level, so
+/// the sphere holds one constrained solver (one factor) per level and [`QSolver::set_level`]
+/// picks one; in the periodic box κ is just a number.
 pub enum QSolver {
-    Periodic { solver: HelmholtzSolver, kappa: f64 },
-    Sphere { solver: Box<ConstrainedHelmholtz>, data: SphereData },
+    Periodic { solver: HelmholtzSolver, kappa: f64, kappas: Vec<f64> },
+    Sphere { solvers: Vec<ConstrainedHelmholtz>, active: usize, data: SphereData },
 }
 
 impl QSolver {
+    /// A periodic solver of one κ.
+    pub fn periodic(solver: HelmholtzSolver, kappa: f64) -> Self {
+        QSolver::Periodic { solver, kappa, kappas: vec![kappa] }
+    }
+
+    /// A sphere solver with one constrained solver per level of the step ladder (one for a
+    /// fixed step), starting at level 0.
+    pub fn sphere(solvers: Vec<ConstrainedHelmholtz>, data: SphereData) -> Self {
+        assert!(!solvers.is_empty(), "a sphere Q solver needs at least one level");
+        QSolver::Sphere { solvers, active: 0, data }
+    }
+
+    /// Take the ladder's κ of each level (level 0 first): the periodic solver stores them; the
+    /// sphere's solvers must have been formed with exactly these (to relative round-off).
+    pub fn use_ladder(&mut self, ladder: &[f64]) -> Result<(), EngineError> {
+        match self {
+            QSolver::Periodic { kappa, kappas, .. } => {
+                *kappas = ladder.to_vec();
+                *kappa = ladder[0];
+            }
+            QSolver::Sphere { solvers, active, .. } => {
+                let formed: Vec<f64> = solvers.iter().map(|s| s.kappa()).collect();
+                let same = formed.len() == ladder.len() && formed.iter().zip(ladder).all(|(a, b)| (a - b).abs() <= 1e-12 * b.abs());
+                if !same {
+                    return Err(EngineError::Conflict("the sphere's Q solvers were formed for other time steps than the adaptive ladder's (form one per level, kappa = D_T dt_max / 2^level)"));
+                }
+                *active = 0;
+            }
+        }
+        Ok(())
+    }
+
+    /// Use the κ of ladder level `level` from now on.
+    pub fn set_level(&mut self, level: usize) {
+        match self {
+            QSolver::Periodic { kappa, kappas, .. } => *kappa = kappas[level],
+            QSolver::Sphere { active, .. } => *active = level,
+        }
+    }
+
     /// Replace the exterior right side by the extended anchoring (sphere only).
     pub fn prepare_rhs(&self, h: &mut [f64]) {
         if let QSolver::Sphere { data, .. } = self {
@@ -116,9 +160,9 @@ impl QSolver {
 
     pub fn solve(&mut self, h: &[f64], q: &mut [f64]) -> Result<(), EngineError> {
         match self {
-            QSolver::Periodic { solver, kappa } => solver.solve(h, *kappa, q).map_err(EngineError::from),
-            QSolver::Sphere { solver, data } => {
-                solver.solve(h, &data.boundary_q, q);
+            QSolver::Periodic { solver, kappa, .. } => solver.solve(h, *kappa, q).map_err(EngineError::from),
+            QSolver::Sphere { solvers, active, data } => {
+                solvers[*active].solve(h, &data.boundary_q, q);
                 Ok(())
             }
         }
@@ -130,7 +174,7 @@ impl QSolver {
     /// the real-space divergence). Returns whether the spectra were formed.
     pub fn solve_forming_active_force(&mut self, h: &[f64], q: &mut [f64], flow: Option<&mut Flow>, sigma_a: f64) -> Result<bool, EngineError> {
         match (self, flow) {
-            (QSolver::Periodic { solver, kappa }, Some(Flow::Periodic(stokes))) if sigma_a != 0.0 => {
+            (QSolver::Periodic { solver, kappa, .. }, Some(Flow::Periodic(stokes))) if sigma_a != 0.0 => {
                 stokes.clear_force_spectra();
                 // the visited spectra are divided by n³; the Stokes solver wants them unnormalized
                 let factor = sigma_a * solver.grid().size() as f64;

@@ -8,6 +8,7 @@
 //! A scene's components are chosen once when the [`Stepper`] is built; an absent component
 //! (no fiber, no tracers, no suspension, no flow) costs nothing in the step.
 
+mod adaptive;
 mod assemble;
 mod bingham;
 mod constraint;
@@ -19,6 +20,7 @@ mod qrhs;
 mod stepper;
 mod timers;
 
+pub use adaptive::{AdaptiveConfig, Controls, GROW_AFTER, GROW_BELOW, MAX_LEVELS};
 pub use assemble::{BuiltFactor, DomainConfig, FiberConfig, StepConfig, SuspensionConfig};
 pub use constraint::{FLOW_TOLERANCE, MAX_FLOW_ITERATIONS};
 pub use domain::{anchoring, Flow, QSolver, SphereData};
@@ -27,5 +29,5 @@ pub use activefiber_fiber::{Chains, FiberScheme};
 pub use lagrangian::{Fiber, Mover, TangentField};
 pub use line_mobility::{line_mobility, local_mobility, PACKING_MARGIN};
 pub use qrhs::{q_rhs, SuspensionParams};
-pub use stepper::{Closure, Stepper, Suspension};
+pub use stepper::{AdaptiveReport, Closure, Stepper, Suspension};
 pub use timers::{Phase, PhaseTimers};

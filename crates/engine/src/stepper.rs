@@ -21,6 +21,7 @@
 //! once per step, before the flow, for the stress and the Q right side. A scene with
 //! `σ_b = ζ = 0` runs none of this.
 
+use crate::adaptive::{AdaptiveConfig, Controller, Controls};
 use crate::constraint::{steric, ConstraintFlow};
 use crate::domain::{Flow, QSolver};
 use crate::lagrangian::{Fiber, Mover};
@@ -114,6 +115,21 @@ pub struct Stepper {
     active_force_formed: bool,
     /// Stokes solves of the constraint stress' fixed point since the last take.
     flow_iterations: u64,
+    /// The adaptive step's controller (`None`: every step is `dt`).
+    adaptive: Option<Controller>,
+}
+
+/// What the adaptive step did since the last [`Stepper::take_adaptive`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveReport {
+    /// The Δt the next substep will try.
+    pub dt: f64,
+    /// The smallest Δt of an accepted substep (`inf` when none was taken).
+    pub dt_min: f64,
+    pub accepted: u64,
+    pub rejected: u64,
+    /// Substeps accepted at the smallest step although a control exceeded its tolerance.
+    pub forced: u64,
 }
 
 impl Stepper {
@@ -128,10 +144,31 @@ impl Stepper {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
         let size = grid.size();
-        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false, flow_iterations: 0 };
+        let mut st = Stepper { grid, dt, step: 0, time: 0.0, suspension, flow, fiber, tracers, force: vec![0.0; 3 * size], u: vec![0.0; 3 * size], timers: PhaseTimers::default(), projected: 0, active_force_formed: false, flow_iterations: 0, adaptive: None };
         st.form_active_force()?;
         st.refresh()?;
         Ok(st)
+    }
+
+    /// Step adaptively from now on ([`crate::adaptive`]): `dt` becomes the largest step Δt_max
+    /// of the ladder. The sphere's Q solver must hold one solver per level.
+    pub fn use_adaptive(&mut self, cfg: AdaptiveConfig) -> Result<(), EngineError> {
+        let ctl = Controller::new(cfg, self.dt)?;
+        if let Some(s) = self.suspension.as_mut() {
+            let ladder: Vec<f64> = (0..cfg.levels).map(|l| s.params.d_t * cfg.dt(self.dt, l)).collect();
+            s.solver.use_ladder(&ladder)?;
+        }
+        self.adaptive = Some(ctl);
+        Ok(())
+    }
+
+    /// What the adaptive step did since the last call, and reset; `None` for a fixed step.
+    pub fn take_adaptive(&mut self) -> Option<AdaptiveReport> {
+        self.adaptive.as_mut().map(|c| {
+            let report = AdaptiveReport { dt: c.dt(), dt_min: c.dt_min_used, accepted: c.accepted, rejected: c.rejected, forced: c.forced };
+            (c.accepted, c.rejected, c.forced, c.dt_min_used) = (0, 0, 0, f64::INFINITY);
+            report
+        })
     }
 
     /// Recompute what diagnostics report about the current state (the fiber's energy).
@@ -162,6 +199,7 @@ impl Stepper {
     pub fn time(&self) -> f64 {
         self.time
     }
+    /// The time step; with an adaptive step the largest, Δt_max, of which `step` counts.
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -217,6 +255,10 @@ impl Stepper {
 
     /// Length of [`Stepper::carried_state`]: 0 when the scene carries nothing.
     pub fn carried_len(&self) -> usize {
+        self.physics_carried_len() + if self.adaptive.is_some() { 2 } else { 0 }
+    }
+
+    fn physics_carried_len(&self) -> usize {
         match (&self.flow, self.carries_active_force()) {
             (Some(Flow::Periodic(s)), true) => 2 * s.force_spectra().iter().map(Vec::len).sum::<usize>(),
             _ if self.carries_velocity() => self.u.len(),
@@ -226,14 +268,46 @@ impl Stepper {
 
     /// The state the next step needs besides Q, the fiber and the tracers: the active force
     /// spectra, as `(re, im)` pairs of the three components in turn, or with the constraint
-    /// stress the last face velocity (the fixed point's start). Empty when the scene carries
-    /// nothing.
+    /// stress the last face velocity (the fixed point's start); then, with an adaptive step,
+    /// the controller's level and calm count. Empty when the scene carries nothing.
     pub fn carried_state(&self) -> Vec<f64> {
-        match (&self.flow, self.carries_active_force()) {
-            (Some(Flow::Periodic(s)), true) => s.force_spectra().iter().flat_map(|c| c.iter().flat_map(|z| [z.re, z.im])).collect(),
-            _ if self.carries_velocity() => self.u.clone(),
-            _ => Vec::new(),
+        let mut out = Vec::with_capacity(self.carried_len());
+        self.physics_carried_into(&mut out);
+        if let Some(c) = &self.adaptive {
+            out.extend(c.state());
         }
+        out
+    }
+
+    /// The carried state of the physics (not the controller's) into `out`, replacing its
+    /// values (no allocation once `out` has the capacity).
+    fn physics_carried_into(&self, out: &mut Vec<f64>) {
+        out.clear();
+        match (&self.flow, self.carries_active_force()) {
+            (Some(Flow::Periodic(s)), true) => out.extend(s.force_spectra().iter().flat_map(|c| c.iter().flat_map(|z| [z.re, z.im]))),
+            _ if self.carries_velocity() => out.extend_from_slice(&self.u),
+            _ => {}
+        }
+    }
+
+    /// Restore the physics' carried state from `c` ([`Stepper::physics_carried_into`] of the
+    /// same moment), or form it from Q when `None`.
+    fn restore_physics_carried(&mut self, c: Option<&[f64]>) -> Result<(), EngineError> {
+        match c {
+            Some(c) if !c.is_empty() && self.carries_velocity() => self.u.copy_from_slice(c),
+            Some(c) if !c.is_empty() => {
+                let Some(Flow::Periodic(stokes)) = self.flow.as_mut() else { unreachable!("carried values exist only with a periodic flow") };
+                let mut values = c.chunks_exact(2);
+                for comp in stokes.force_spectra_mut() {
+                    for (z, v) in comp.iter_mut().zip(&mut values) {
+                        *z = activefiber_grid::Complex::new(v[0], v[1]);
+                    }
+                }
+                self.active_force_formed = true;
+            }
+            _ => self.form_active_force()?,
+        }
+        Ok(())
     }
 
     /// Form the active force spectra from the current Q, in a scene that carries them.
@@ -272,38 +346,126 @@ impl Stepper {
         self.step = step;
         self.time = time;
         let expected = self.carried_len();
-        match carried {
+        let physics = match carried {
             Some(c) if c.len() != expected => {
-                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the carried state of this scene (active force spectra or velocity)" });
+                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the carried state of this scene (active force spectra or velocity, then the adaptive step's level)" });
             }
-            Some(c) if expected > 0 && self.carries_velocity() => self.u.copy_from_slice(c),
-            Some(c) if expected > 0 => {
-                let Some(Flow::Periodic(stokes)) = self.flow.as_mut() else { unreachable!("carried_len > 0 only with a periodic flow") };
-                let mut values = c.chunks_exact(2);
-                for comp in stokes.force_spectra_mut() {
-                    for (z, v) in comp.iter_mut().zip(&mut values) {
-                        *z = activefiber_grid::Complex::new(v[0], v[1]);
-                    }
+            Some(c) => {
+                let (physics, control) = c.split_at(self.physics_carried_len());
+                if let Some(ctl) = self.adaptive.as_mut() {
+                    ctl.set_state(control)?;
                 }
-                self.active_force_formed = true;
+                Some(physics)
             }
-            _ => self.form_active_force()?,
-        }
+            None => {
+                if let Some(ctl) = self.adaptive.as_mut() {
+                    (ctl.level, ctl.calm) = (0, 0);
+                }
+                None
+            }
+        };
+        self.restore_physics_carried(physics)?;
         self.refresh()
     }
 
-    /// Advance `steps` steps; stops at the first non-finite field, naming it.
+    /// Advance `steps` steps (of Δt_max with an adaptive step); stops at the first non-finite
+    /// field, naming it.
     pub fn run(&mut self, steps: u64) -> Result<(), EngineError> {
         for _ in 0..steps {
             let next = self.step + 1;
-            self.advance().map_err(|e| self.at_step(e, next))?;
+            match self.adaptive.take() {
+                None => self.advance(self.dt).map_err(|e| self.at_step(e, next))?,
+                Some(mut ctl) => {
+                    let done = self.advance_adaptive(&mut ctl);
+                    self.adaptive = Some(ctl);
+                    done.map_err(|e| self.at_step(e, next))?;
+                }
+            }
+            self.step = next;
+            self.time = next as f64 * self.dt;
         }
         Ok(())
     }
 
-    fn advance(&mut self) -> Result<(), EngineError> {
+    /// One step of Δt_max as substeps of the ladder, each accepted or undone and retried one
+    /// level down ([`crate::adaptive`]).
+    fn advance_adaptive(&mut self, ctl: &mut Controller) -> Result<(), EngineError> {
+        let (total, tick_dt) = (ctl.cfg.ticks(0), ctl.cfg.dt(self.dt, ctl.cfg.levels - 1));
+        let t0 = self.time;
+        let mut tick = 0;
+        while tick < total {
+            let dt = ctl.dt();
+            if let Some(s) = self.suspension.as_mut() {
+                s.solver.set_level(ctl.level);
+            }
+            self.snapshot(ctl);
+            let trial = self.advance(dt);
+            let controls = match &trial {
+                Ok(()) => self.controls(ctl, dt)?,
+                Err(e) if e.is_numerical() => Controls { cfl: f64::INFINITY, dstretch: f64::INFINITY },
+                Err(_) => return trial,
+            };
+            let (ratio, _) = controls.worst(&ctl.cfg);
+            let accept = ratio <= 1.0 || !ctl.can_reject();
+            if accept {
+                // at the smallest step a failed control is accepted (and counted), a failed
+                // step is not: the run stops at its non-finite field
+                trial?;
+                tick += ctl.cfg.ticks(ctl.level);
+                self.time = t0 + tick as f64 * tick_dt;
+                ctl.accept(&controls, tick);
+                continue;
+            }
+            ctl.reject();
+            self.restore(ctl)?;
+        }
+        Ok(())
+    }
+
+    /// Copy the state a substep changes into the controller's buffers.
+    fn snapshot(&self, ctl: &mut Controller) {
+        if let Some(s) = &self.suspension {
+            ctl.q.clone_from(&s.q);
+        }
+        if let Some(f) = &self.fiber {
+            ctl.x.clone_from(&f.mover.x);
+        }
+        if let Some(t) = &self.tracers {
+            ctl.tracers.clone_from(&t.x);
+        }
+        self.physics_carried_into(&mut ctl.carried);
+    }
+
+    /// Undo a substep: the state of the last [`Stepper::snapshot`].
+    fn restore(&mut self, ctl: &Controller) -> Result<(), EngineError> {
+        if let Some(s) = self.suspension.as_mut() {
+            s.q.copy_from_slice(&ctl.q);
+        }
+        if let Some(f) = self.fiber.as_mut() {
+            f.mover.x.copy_from_slice(&ctl.x);
+        }
+        if let Some(t) = self.tracers.as_mut() {
+            t.x.copy_from_slice(&ctl.tracers);
+        }
+        self.restore_physics_carried(Some(&ctl.carried))
+    }
+
+    /// The adaptive controls of the substep of `dt` just taken from the snapshot's state.
+    fn controls(&self, ctl: &Controller, dt: f64) -> Result<Controls, EngineError> {
+        let mut c = Controls::default();
+        if self.suspension.is_some() {
+            let umax = self.u.par_chunks(1 << 14).map(|c| c.iter().fold(0.0f64, |a, v| a.max(v.abs()))).reduce(|| 0.0, f64::max);
+            c.cfl = umax * dt / self.grid.h();
+        }
+        if let Some(f) = &self.fiber {
+            c.dstretch = f.chains().max_stretch_change(&ctl.x, &f.mover.x, f.params.ds)?;
+        }
+        Ok(c)
+    }
+
+    /// One step of `dt` from the current state; `step` and `time` are the caller's to update.
+    fn advance(&mut self, dt: f64) -> Result<(), EngineError> {
         let grid = self.grid;
-        let dt = self.dt;
         let carries = self.carries_active_force();
         let timers = &mut self.timers;
         let beta = self.suspension.as_ref().map_or(0.0, |s| s.params.beta);
@@ -389,22 +551,21 @@ impl Stepper {
             let flow = self.flow.as_mut().filter(|_| carries);
             self.active_force_formed = timers.time(phase, || solver.solve_forming_active_force(h, q, flow, params.sigma_a))?;
         }
-        self.step += 1;
-        self.time = self.step as f64 * dt;
+        let (step, time) = (self.step + 1, self.time + dt);
         if let Some(s) = &self.suspension {
             if !all_finite(&s.q) {
-                return Err(EngineError::Blowup { step: self.step, time: self.time, field: "Q" });
+                return Err(EngineError::Blowup { step, time, field: "Q" });
             }
         }
         if !all_finite(&self.u) {
-            return Err(EngineError::Blowup { step: self.step, time: self.time, field: "u" });
+            return Err(EngineError::Blowup { step, time, field: "u" });
         }
         if let Some(f) = &self.fiber {
             // a fiber blowing up can stay finite while it leaves every scale of the scene (seen
             // at 1e18: the kernel then puts all points in one cell and the run goes on rigidly)
             let far = FAR_BOXES * self.grid.length();
             if !f.mover.x.par_chunks(1 << 14).all(|c| c.iter().all(|x| x.abs() < far)) {
-                return Err(EngineError::Blowup { step: self.step, time: self.time, field: "fiber" });
+                return Err(EngineError::Blowup { step, time, field: "fiber" });
             }
         }
         Ok(())

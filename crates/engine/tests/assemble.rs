@@ -3,53 +3,9 @@
 
 mod common;
 
-use activefiber_engine::{DomainConfig, EngineError, FiberConfig, FiberScheme, StepConfig, SuspensionConfig, SuspensionParams, TangentField};
-use activefiber_fiber::FiberParams;
+use activefiber_engine::{DomainConfig, EngineError, StepConfig, SuspensionConfig};
 use activefiber_grid::Grid;
-use activefiber_ib::kernel;
-use common::IsotropicClosure;
-
-const N: usize = 16;
-
-/// `I/3` plus a smooth deterministic traceless perturbation of amplitude `amp`.
-fn perturbed_q(grid: &Grid, amp: f64) -> Vec<f64> {
-    let size = grid.size();
-    let mut q = vec![0.0; 6 * size];
-    for p in 0..size {
-        let (i, j, k) = (p / (N * N), (p / N) % N, p % N);
-        let x = std::f64::consts::TAU * (i as f64 / N as f64);
-        let y = std::f64::consts::TAU * (j as f64 / N as f64);
-        let z = std::f64::consts::TAU * (k as f64 / N as f64);
-        let (a, b) = (amp * (x + 2.0 * y).sin(), amp * (y - z).cos());
-        q[p] = 1.0 / 3.0 + a;
-        q[3 * size + p] = 1.0 / 3.0 - a + b;
-        q[5 * size + p] = 1.0 / 3.0 - b;
-        q[size + p] = 0.5 * a;
-        q[4 * size + p] = 0.3 * b;
-    }
-    q
-}
-
-fn helix(ds: f64, m: usize) -> Vec<f64> {
-    (0..=m).flat_map(|s| {
-        let t = s as f64 * ds;
-        [0.6 * (t / 0.6).cos(), 0.6 * (t / 0.6).sin(), 0.25 * t - 0.5]
-    })
-    .collect()
-}
-
-fn config(grid: Grid, sigma_a: f64, with_fiber: bool, tracers: Option<Vec<f64>>) -> StepConfig {
-    let ds = 0.5 * grid.h();
-    StepConfig {
-        grid,
-        dt: 0.002,
-        kernel: kernel("bkp6").unwrap(),
-        domain: DomainConfig::Periodic,
-        suspension: Some(SuspensionConfig { params: SuspensionParams { sigma_a, d_t: 5e-3, d_r: 1e-3, beta: 0.3, sigma_b: 0.0, zeta: 0.0 }, closure: Box::new(IsotropicClosure), q0: perturbed_q(&grid, 0.05), imposed_tangent: None }),
-        fiber: with_fiber.then(|| FiberConfig { params: FiberParams { e: 1e-3, k: 1.0, beta: 0.0, ds }, points: helix(ds, 30), chains: None, tangent_field: TangentField::Vector, r_h: 1.4685 * grid.h(), scheme: FiberScheme::Explicit }),
-        tracers,
-    }
-}
+use common::{config, perturbed_q, N};
 
 #[test]
 fn tracers_in_a_passive_suspension_get_no_flow_solver_and_stay_put() {

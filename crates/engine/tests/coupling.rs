@@ -191,7 +191,7 @@ fn imposed_alignment_relaxes_q_to_the_bingham_equilibrium_of_kinetic_theory() {
             q[c * size..(c + 1) * size].fill(1.0 / 3.0);
         }
         let params = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r, beta, sigma_b: 0.0, zeta: 0.0 };
-        let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: 0.0 };
+        let solver = QSolver::periodic(HelmholtzSolver::new(grid), 0.0);
         let mut suspension = Suspension::new(&grid, params, Box::new(UniaxialBingham), solver, q).unwrap();
         suspension.impose_tangent([0.0, 0.0, 1.0]).unwrap();
         // no fiber and no active stress: nothing drives a flow, so there is no flow solver
@@ -213,7 +213,7 @@ fn imposed_tangent_and_a_fiber_are_refused_together() {
     let grid = Grid::new(8, 1.0).unwrap();
     let size = grid.size();
     let params = SuspensionParams { sigma_a: 0.0, d_t: 0.0, d_r: 0.1, beta: 0.1, sigma_b: 0.0, zeta: 0.0 };
-    let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: 0.0 };
+    let solver = QSolver::periodic(HelmholtzSolver::new(grid), 0.0);
     let mut q = vec![0.0; 6 * size];
     for c in [0, 3, 5] {
         q[c * size..(c + 1) * size].fill(1.0 / 3.0);

@@ -48,7 +48,7 @@ fn test_tracers_in_a_quiescent_suspension_do_not_move() {
         q[c * size..(c + 1) * size].fill(1.0 / 3.0);
     }
     let params = SuspensionParams { sigma_a: -1.0, d_t: 1e-3, d_r: 1e-3, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
-    let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: 1e-3 * 0.05 };
+    let solver = QSolver::periodic(HelmholtzSolver::new(grid), 1e-3 * 0.05);
     let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
     let x0: Vec<f64> = (0..60).map(|i| ((i * 7919) % 997) as f64 / 997.0 * 2.0 - 1.0).collect();
     let tracers = Mover::new(grid, kernel("bkp6").unwrap(), x0.clone()).unwrap();

@@ -60,7 +60,7 @@ fn measured_rate_with(n: usize, sigma_a: f64, sigma_b: f64, d_r: f64, d_t: f64, 
     let amp = |q: &[f64]| q[size..2 * size].iter().zip(&basis).map(|(a, b)| a * b).sum::<f64>();
     let a0 = amp(&q);
     let params = SuspensionParams { sigma_a, d_t, d_r, beta: 0.0, sigma_b, zeta: 0.0 };
-    let solver = QSolver::Periodic { solver: HelmholtzSolver::new(grid), kappa: d_t * dt };
+    let solver = QSolver::periodic(HelmholtzSolver::new(grid), d_t * dt);
     let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
     let flow = Some(Flow::Periodic(StokesSolver::new(grid)));
     let mut st = Stepper::new(grid, dt, Some(suspension), flow, None, None).unwrap();

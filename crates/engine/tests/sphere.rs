@@ -51,7 +51,7 @@ fn isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exterior_hol
     }
     let anisotropy = (0..size).filter(|&p| !data.inside[p]).map(|p| (q[p] - 1.0 / 3.0).abs()).fold(0.0, f64::max);
     assert!(anisotropy > 0.1);
-    let solver = QSolver::Sphere { solver: Box::new(ConstrainedHelmholtz::new(grid, k, &markers, kappa, helm).unwrap()), data };
+    let solver = QSolver::sphere(vec![ConstrainedHelmholtz::new(grid, k, &markers, kappa, helm).unwrap()], data);
     let params = SuspensionParams { sigma_a: -1.0, d_t: kappa / 0.01, d_r: 1e-3, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
     let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
     let flow = Flow::Sphere(Box::new(ConstrainedStokes::new(grid, k, &markers, stokes).unwrap()));

@@ -245,3 +245,40 @@ fn implicit_scheme_converges_at_first_order_to_the_explicit_reference() {
     eprintln!("implicit: max |X - X_ref| = {coarse:.3e} at 0.8x, {fine:.3e} at 0.4x");
     assert!((1.6..2.5).contains(&ratio), "error ratio {ratio} for dt halved");
 }
+
+/// The adaptive step (`activefiber_engine::AdaptiveConfig`) on the dense coil that blows up at
+/// 3× the limit: with a ladder down to 3/4 of it, the stretch control rejects the growing
+/// steps and 300 steps of 3× complete with the stretch bounded by its initial value; with a
+/// one-level ladder the steps over the tolerance are accepted, counted, and the coil blows up.
+#[test]
+fn the_adaptive_step_holds_the_coil_at_three_times_the_limit_that_blows_it_up() {
+    use activefiber_engine::AdaptiveConfig;
+    let (k, e, ds_over_h, segments) = (1.0, 1e-4, 0.5, 100);
+    // above the first step's relaxation of the coil's 2% stretch (0.016 at 3/4 of the limit)
+    let cfg = AdaptiveConfig { levels: 3, cfl: 0.5, max_dstretch: 0.02 };
+    let (mut st, initial) = stepper(FiberScheme::Explicit, coil, 3.0, k, e, ds_over_h, segments);
+    st.use_adaptive(cfg).unwrap();
+    let mut worst: f64 = 0.0;
+    for _ in 0..300 {
+        st.run(1).unwrap();
+        let s = st.fiber().unwrap().stretch().unwrap();
+        worst = worst.max(s.max.abs().max(s.min.abs()));
+    }
+    let report = st.take_adaptive().unwrap();
+    eprintln!("adaptive coil at 3x: {} substeps, {} rejected, smallest dt {:.3e}, |stretch| {initial:.3e} -> max {worst:.3e}", report.accepted, report.rejected, report.dt_min);
+    assert!(worst <= initial, "stretch grew to {worst} (initially {initial})");
+    assert!(report.rejected > 0 && report.accepted >= 300 && report.forced == 0, "{report:?}");
+    assert!((st.time() - 300.0 * st.dt()).abs() < 1e-9 * st.time(), "t = {} after 300 steps of {}", st.time(), st.dt());
+
+    let (mut one_level, _) = stepper(FiberScheme::Explicit, coil, 3.0, k, e, ds_over_h, segments);
+    one_level.use_adaptive(AdaptiveConfig { levels: 1, ..cfg }).unwrap();
+    let mut forced = 0;
+    let err = loop {
+        match one_level.run(1) {
+            Ok(()) => forced += one_level.take_adaptive().unwrap().forced,
+            Err(e) => break e,
+        }
+    };
+    assert!(matches!(err, EngineError::Blowup { field: "fiber", .. }), "{err}");
+    assert!(forced > 0, "the steps over the tolerance before the blow-up are counted");
+}

@@ -145,6 +145,26 @@ impl Chains {
         Ok(all)
     }
 
+    /// The largest change of any segment's stretch `|X_{i+1} − X_i|/ds − 1` from `before` to
+    /// `after` (two states of these fibers): the local error the adaptive time step controls.
+    /// Non-finite when a point is.
+    pub fn max_stretch_change(&self, before: &[f64], after: &[f64], ds: f64) -> Result<f64, FiberError> {
+        self.check(before)?;
+        self.check(after)?;
+        let length = |x: &[f64], i: usize| ((x[3 * i + 3] - x[3 * i]).powi(2) + (x[3 * i + 4] - x[3 * i + 1]).powi(2) + (x[3 * i + 5] - x[3 * i + 2]).powi(2)).sqrt();
+        let mut worst = 0.0f64;
+        for (pts, _) in self.iter() {
+            for i in pts.start..pts.end - 1 {
+                let change = (length(after, i) - length(before, i)).abs() / ds;
+                if !change.is_finite() {
+                    return Ok(f64::INFINITY);
+                }
+                worst = worst.max(change);
+            }
+        }
+        Ok(worst)
+    }
+
     /// [`ImplicitStep::advance`] for every fiber (their matrices are independent blocks).
     pub fn advance_implicit(&self, step: &mut ImplicitStep, x: &mut [f64], v: &[f64], p: &FiberParams, mobility: &LocalMobility, dt: f64) -> Result<(), FiberError> {
         self.check(x)?;
@@ -180,6 +200,26 @@ mod tests {
         let eb = mech.forces(&x[51..], None, &p, &mut fb).unwrap();
         assert_eq!(f, [fa, fb].concat());
         assert_eq!((e.bending, e.stretching), (ea.bending + eb.bending, ea.stretching + eb.stretching));
+    }
+
+    #[test]
+    fn stretch_change_is_the_largest_segment_change_and_skips_the_gap_between_fibers() {
+        let (x, chains) = two_fibers();
+        let ds = 0.05;
+        let mut y = x.clone();
+        // the second fiber moves rigidly (the gap to the first changes, no segment does) ...
+        y[51..].iter_mut().for_each(|v| *v += 0.3);
+        assert!(chains.max_stretch_change(&x, &y, ds).unwrap() < 1e-12);
+        // ... then its last point moves 0.001 along its last segment: a change of 0.001 / ds
+        let (a, b) = (&y[78..81], &y[81..84]);
+        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+        let dir: Vec<f64> = (0..3).map(|k| (b[k] - a[k]) / l).collect();
+        (0..3).for_each(|k| y[81 + k] += 0.001 * dir[k]);
+        let change = chains.max_stretch_change(&x, &y, ds).unwrap();
+        assert!((change - 0.001 / ds).abs() < 1e-12, "{change}");
+        y[0] = f64::NAN;
+        assert_eq!(chains.max_stretch_change(&x, &y, ds).unwrap(), f64::INFINITY);
+        assert!(chains.max_stretch_change(&x, &y[3..], ds).is_err());
     }
 
     #[test]

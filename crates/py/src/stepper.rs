@@ -4,7 +4,7 @@
 use crate::arrays::f64_array;
 use crate::call::{detached, detached_interruptible};
 use crate::closure::PyBinghamClosure;
-use activefiber_engine::{DomainConfig, FiberConfig, StepConfig, Stepper, SuspensionConfig, SuspensionParams, TangentField};
+use activefiber_engine::{AdaptiveConfig, DomainConfig, FiberConfig, StepConfig, Stepper, SuspensionConfig, SuspensionParams, TangentField};
 use activefiber_fiber::{Chains, FiberParams};
 use activefiber_grid::Grid;
 use activefiber_ib::kernel;
@@ -28,6 +28,18 @@ fn flat(a: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<Vec<f64>>> 
         Some(a) if !a.is_none() => Ok(Some(f64_array(a, name)?.as_slice().expect("checked contiguous").to_vec())),
         _ => Ok(None),
     }
+}
+
+/// The adaptive step's tolerances of `scene.time`, or `None` when `time.adaptive` is false.
+fn adaptive_config(scene: &Bound<'_, PyAny>) -> PyResult<Option<AdaptiveConfig>> {
+    if !field::<bool>(scene, "time", "adaptive")? {
+        return Ok(None);
+    }
+    Ok(Some(AdaptiveConfig {
+        levels: field(scene, "time", "adaptive_levels")?,
+        cfl: field(scene, "time", "cfl")?,
+        max_dstretch: field(scene, "time", "max_dstretch")?,
+    }))
 }
 
 /// The engine's configuration of a validated `Scene` with its initial state.
@@ -78,7 +90,7 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
             Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, chains, tangent_field, r_h, scheme })
         }
     };
-    Ok(StepConfig { grid, dt: field(scene, "time", "dt")?, kernel: kern, domain, suspension, fiber, tracers })
+    Ok(StepConfig { grid, dt: field(scene, "time", "dt")?, kernel: kern, domain, suspension, fiber, tracers, adaptive: adaptive_config(scene)? })
 }
 
 /// The scene's time stepper. Build once; `run(k)` advances k steps without the GIL.
@@ -187,7 +199,10 @@ impl PyStepper {
 
     /// Per-frame diagnostics: fiber energy parts and stretch of the current state, max |u| of
     /// the last step, closure projections, the constraint stress' Stokes solves (`flow_iterations`,
-    /// only with σ_b ≠ 0) and seconds per phase since the last call (reset).
+    /// only with σ_b ≠ 0), with an adaptive step the next substep's `dt`, the smallest
+    /// accepted `dt_min`, and the accepted `substeps`, `rejected_steps` and `forced_steps` (accepted at the smallest step over a
+    /// tolerance), and seconds per phase;
+    /// counts and timings since the last call (reset).
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let mut st = self.inner.lock().unwrap();
         st.refresh().map_err(crate::errors::to_pyerr)?;
@@ -207,6 +222,13 @@ impl PyStepper {
         d.set_item("closure_projections", st.take_projected())?;
         if let Some(n) = st.take_flow_iterations() {
             d.set_item("flow_iterations", n)?;
+        }
+        if let Some(a) = st.take_adaptive() {
+            d.set_item("dt", a.dt)?;
+            d.set_item("dt_min", if a.dt_min.is_finite() { a.dt_min } else { a.dt })?;
+            d.set_item("substeps", a.accepted)?;
+            d.set_item("rejected_steps", a.rejected)?;
+            d.set_item("forced_steps", a.forced)?;
         }
         let t = PyDict::new(py);
         for (name, secs) in st.take_timings() {
