@@ -12,13 +12,19 @@ Errors are relative: rms over points (or cells) of the difference divided by the
 reference's field (for X, of its displacement since t = 0). Wall time is the stepping only (no
 build), on one thread.
 
+The adaptive cases (`time.adaptive`, docs/time.md) take C as the ladder's largest step and the
+stretch tolerance `max_dstretch` given in the row; the substeps column counts the steps taken
+(and rejected). Past C = 50 the explicit scheme is unstable, and there the stretch control is
+what keeps the run going.
+
 Usage: python benchmarks/work_precision.py [--n 32] [--t-end 2] [--threads 1]
 Writes results/work_precision.md and results/work_precision.png.
 
 Long runs: python benchmarks/work_precision.py --long RUN.h5 ... compares the paper's statistics
 (the observables of `activefiber reproduce`'s resolution ladder) of finished t = 100 runs grouped
 by fiber scheme and dt: per β, the mean over seeds and their range, and the difference from the
-explicit runs against the explicit seeds' spread. Writes results/work_precision_long.md.
+explicit runs against the explicit seeds' spread. Writes results/work_precision_long.md
+(`--long-name NAME`: results/NAME.md).
 """
 
 from __future__ import annotations
@@ -35,10 +41,15 @@ import numpy as np
 from _common import RESULTS, header, table, write
 
 REFERENCE_C = 2.5
-CASES = [("explicit", c) for c in (5.0, 10.0, 20.0, 40.0)] + [("implicit", c) for c in (10.0, 20.0, 40.0, 100.0, 200.0, 400.0)]
+#: (fiber scheme, C, adaptive stretch tolerance or None for a fixed step)
+CASES = ([("explicit", c, None) for c in (5.0, 10.0, 20.0, 40.0)]
+         + [("implicit", c, None) for c in (10.0, 20.0, 40.0, 100.0, 200.0, 400.0)]
+         + [("explicit", 40.0, tol) for tol in (1e-3, 1e-4)] + [("explicit", 160.0, tol) for tol in (1e-3, 1e-4)]
+         + [("implicit", 400.0, tol) for tol in (1e-3, 3e-4, 1e-4)])
+ADAPTIVE_LEVELS = 5
 
 
-def scene(n: int, c: float, scheme: str, t_end: float):
+def scene(n: int, c: float, scheme: str, t_end: float, max_dstretch: float | None = None):
     from activefiber import Scene
 
     d = Scene.builtin("paper-beta0.2").to_dict()
@@ -47,22 +58,28 @@ def scene(n: int, c: float, scheme: str, t_end: float):
     h = length / n
     steps = math.ceil(t_end / (c * h**2 / d["fiber"]["K"]))
     d["time"].update(dt=t_end / steps, steps=steps, t_end=0.0, allow_unstable_dt=True, fiber_scheme=scheme)
+    if max_dstretch is not None:
+        d["time"].update(adaptive=True, adaptive_levels=ADAPTIVE_LEVELS, max_dstretch=max_dstretch)
     d["fiber"]["relax_steps"] = 2000
     d["output"].update(path=str(Path(tempfile.mkdtemp()) / "wp.h5"), fields="none")
     return Scene.from_dict(d), steps
 
 
-def run(n: int, c: float, scheme: str, t_end: float):
-    """Final (X, X0, Q, u) and the stepping wall time of one case."""
+def run(n: int, c: float, scheme: str, t_end: float, max_dstretch: float | None = None):
+    """Final (X, X0, Q, u), the stepping wall time, steps, dt and the substeps taken and
+    rejected (adaptive only) of one case."""
     from activefiber import Simulation
 
-    sc, steps = scene(n, c, scheme, t_end)
+    sc, steps = scene(n, c, scheme, t_end, max_dstretch)
     sim = Simulation(sc, cache_dir=str(Path.home() / ".cache" / "activefiber")).build()
     x0 = np.array(sim.stepper.fiber())
     t0 = time.perf_counter()
     sim.stepper.run(steps)
     wall = time.perf_counter() - t0
-    return np.array(sim.stepper.fiber()), x0, np.array(sim.stepper.q()), np.array(sim.stepper.velocity()), wall, steps, sc.time.dt
+    d = sim.stepper.diagnostics()
+    taken = (d["substeps"], d["rejected_steps"]) if "substeps" in d else None
+    return (np.array(sim.stepper.fiber()), x0, np.array(sim.stepper.q()), np.array(sim.stepper.velocity()), wall, steps,
+            sc.time.dt, taken)
 
 
 def rel(a, b, scale):
@@ -75,15 +92,19 @@ def main():
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--long", nargs="+", metavar="RUN", help="finished t = 100 run files to compare instead")
+    ap.add_argument("--long-name", default="work_precision_long", help="results file of --long (without .md)")
     args = ap.parse_args()
     import activefiber
 
     if args.long:
         notes = ("The paper's sphere scenes to t = 100, grouped by fiber scheme and dt; per β the mean over seeds "
                  "(range in parentheses). Last column: each other group's mean minus the explicit one, against the "
-                 "explicit seeds' range. Observables as in docs/reproduction.md. Wall: per run, one thread each, two "
-                 "runs at a time with other work on the machine.")
-        write("work_precision_long", header("Long runs: the paper's statistics by fiber scheme and dt", notes) + "\n"
+                 "explicit seeds' range. Observables as in docs/reproduction.md. Wall: each run's stepping time as it "
+                 "recorded it, with one or two threads and loads of 1 to 5 across the runs (docs/time.md says which), so "
+                 "walls of different groups compare only roughly; steps evaluated: the fixed step's steps, the adaptive step's substeps "
+                 "taken plus undone, each about one step's cost (docs/time.md), independent of the load. 'explicit "
+                 "adaptive 0.001': time.adaptive with max_dstretch = 0.001, dt the ladder's largest step.")
+        write(args.long_name, header("Long runs: the paper's statistics by fiber scheme and dt", notes) + "\n"
               + long_runs(args.long))
         return
 
@@ -97,27 +118,31 @@ def main():
         x, _, q, u = case[:4]
         return [rel(x, xr, scales[0]), rel(q, qr, scales[1]), rel(u, ur, scales[2])]
 
-    rows = [["explicit (reference)", REFERENCE_C, ref[6], ref[5], *["≈ %.2e" % e for e in errors(half)], f"{ref[4]:.1f}"]]
+    rows = [["explicit (reference)", REFERENCE_C, ref[6], ref[5], "", *["≈ %.2e" % e for e in errors(half)], f"{ref[4]:.1f}"]]
     results = []
-    for scheme, c in CASES:
+    for scheme, c, tol in CASES:
+        label = scheme if tol is None else f"{scheme}, adaptive {tol:g}"
         try:
-            case = run(args.n, c, scheme, args.t_end)
+            case = run(args.n, c, scheme, args.t_end, tol)
         except activefiber.errors.NumericalError as e:
-            rows.append([scheme, c, "-", "-", "blew up", "", "", str(e)[:60]])
+            rows.append([label, c, "-", "-", "", "blew up", "", "", str(e)[:60]])
             print(rows[-1], flush=True)
             continue
         err = errors(case)
-        results.append((scheme, c, case[4], err))
-        rows.append([scheme, c, f"{case[6]:.4g}", case[5], *[f"{e:.2e}" for e in err], f"{case[4]:.1f}"])
+        results.append((scheme if tol is None else f"{scheme}, adaptive", c, case[4], err))
+        taken = "" if case[7] is None else f"{case[7][0]} ({case[7][1]})"
+        rows.append([label, c, f"{case[6]:.4g}", case[5], taken, *[f"{e:.2e}" for e in err], f"{case[4]:.1f}"])
         print(rows[-1], flush=True)
     notes = (f"The paper's sphere scene (β = 0.2), n = {args.n}, to t = {args.t_end:g}, one seed; dt = C h²/K rounded so "
              f"the steps end at t = {args.t_end:g}. Errors against the explicit run at C = {REFERENCE_C:g}: relative rms of "
              "the fiber positions (scaled by the reference's rms displacement), of Q (scaled by its rms deviation from "
              "the mean) and of u; the reference row gives its own error estimate (distance to the run at 2× its dt, "
              f"first order). Wall: stepping only, {args.threads} thread(s). Explicit runs past C = 50 blow up "
-             "(benchmarks/results/fiber_dt.md).")
+             "(benchmarks/results/fiber_dt.md). Adaptive rows: C is the largest step of a ladder of "
+             f"{ADAPTIVE_LEVELS} levels, the number after 'adaptive' the stretch tolerance time.max_dstretch "
+             "(time.cfl at its default); substeps: steps taken (rejected).")
     write("work_precision", header("Work against precision of the coupled step, both fiber schemes", notes) + "\n"
-          + table(["scheme", "C = dt K/h²", "dt", "steps", "err X", "err Q", "err u", "wall (s)"], rows))
+          + table(["scheme", "C = dt K/h²", "dt", "steps", "substeps (rejected)", "err X", "err Q", "err u", "wall (s)"], rows))
     figure(results, RESULTS / "work_precision.png")
 
 
@@ -130,21 +155,30 @@ def long_runs(paths) -> str:
     metrics = _metrics()
     groups: dict = {}
     walls: dict = {}
+    evaluated: dict = {}
     for p in paths:
         with open_run(p) as run:
-            key = (run.scene.time.fiber_scheme, float(run.scene.time.dt))
+            t = run.scene.time
+            key = (t.fiber_scheme + (f" adaptive {t.max_dstretch:g}" if t.adaptive else ""), float(t.dt))
             beta = float(run.scene.suspension.beta)
             values = {m: f(run) for m, (_, f) in metrics.items()}
             groups.setdefault(key, {}).setdefault(beta, []).append(values)
             wall = np.nansum(run.diagnostic("seconds_per_step") * np.r_[0, np.diff(run.steps)])
             walls.setdefault(key, []).append(wall)
+            # the work of a run independent of the machine's load: steps of the fixed step, or
+            # substeps taken plus undone of the adaptive one
+            names = run.names("diagnostics")
+            work = (np.nansum(run.diagnostic("substeps")[1:]) + np.nansum(run.diagnostic("rejected_steps")[1:])
+                    if "substeps" in names else run.steps[-1])
+            evaluated.setdefault(key, []).append(int(work))
     # the reference: the explicit group with the most runs (a seed spread), then the largest dt
     explicit = sorted((k for k in groups if k[0] == "explicit"),
                       key=lambda k: (-sum(len(v) for v in groups[k].values()), -k[1]))
     ref = groups[explicit[0]] if explicit else {}
     keys = sorted(groups, key=lambda k: (k[0] != "explicit", k[1]))
-    lines = ["| scheme, dt | wall per run (s) |", "|---|---:|"]
-    lines += [f"| {k[0]}, {k[1]:.4g} | {min(walls[k]):.0f}–{max(walls[k]):.0f} |" for k in keys]
+    lines = ["| scheme, dt | wall per run (s) | steps evaluated per run |", "|---|---:|---:|"]
+    lines += [f"| {k[0]}, {k[1]:.4g} | {min(walls[k]):.0f}–{max(walls[k]):.0f} | {min(evaluated[k])}–{max(evaluated[k])} |"
+              for k in keys]
     lines += ["", "| observable | β | " + " | ".join(f"{k[0]}, dt {k[1]:.3g}" for k in keys) + " | difference / explicit seed spread |",
               "|---|---:|" + "---:|" * (len(keys) + 1)]
     for m in metrics:
@@ -174,7 +208,7 @@ def figure(results, path):
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4), constrained_layout=True)
     for ax, k, name in zip(axes, range(3), ("fiber X", "Q", "u")):
-        for scheme, marker in (("explicit", "o"), ("implicit", "s")):
+        for scheme, marker in (("explicit", "o"), ("implicit", "s"), ("explicit, adaptive", "^"), ("implicit, adaptive", "v")):
             pts = [(w, e[k]) for s, c, w, e in results if s == scheme]
             if pts:
                 w, e = zip(*pts)
