@@ -81,11 +81,14 @@ pub struct Controls {
 }
 
 impl Controls {
-    /// The largest ratio of a control to its tolerance, and the control's name (NaN counts as
-    /// the largest).
-    pub fn worst(&self, cfg: &AdaptiveConfig) -> (f64, &'static str) {
-        let ratios = [(self.cfl / cfg.cfl, "cfl"), (self.dstretch / cfg.max_dstretch, "max_dstretch")];
-        ratios.into_iter().fold((0.0, "cfl"), |a, b| if b.0 > a.0 || b.0.is_nan() { b } else { a })
+    /// The largest ratio of a control to its tolerance (NaN counts as the largest).
+    pub fn ratio(&self, cfg: &AdaptiveConfig) -> f64 {
+        let r = (self.cfl / cfg.cfl).max(self.dstretch / cfg.max_dstretch);
+        if self.cfl.is_nan() || self.dstretch.is_nan() {
+            f64::INFINITY
+        } else {
+            r
+        }
     }
 }
 
@@ -125,7 +128,7 @@ impl Controller {
     pub fn accept(&mut self, controls: &Controls, tick: u64) {
         self.accepted += 1;
         self.dt_min_used = self.dt_min_used.min(self.dt());
-        let (ratio, _) = controls.worst(&self.cfg);
+        let ratio = controls.ratio(&self.cfg);
         self.forced += (ratio > 1.0) as u64;
         self.calm = if ratio < GROW_BELOW { self.calm + 1 } else { 0 };
         if self.calm >= GROW_AFTER && self.level > 0 && tick.is_multiple_of(self.cfg.ticks(self.level - 1)) {
@@ -172,13 +175,10 @@ mod tests {
     }
 
     #[test]
-    fn worst_names_the_control_furthest_over_its_tolerance() {
-        let c = Controls { cfl: 0.25, dstretch: 2e-3 };
-        assert_eq!(c.worst(&cfg()), (2.0, "max_dstretch"));
-        let c = Controls { cfl: 0.75, dstretch: 1e-4 };
-        assert_eq!(c.worst(&cfg()), (1.5, "cfl"));
-        let c = Controls { cfl: 1.0, dstretch: f64::NAN };
-        assert_eq!(c.worst(&cfg()).1, "max_dstretch");
+    fn the_ratio_is_the_control_furthest_over_its_tolerance() {
+        assert_eq!(Controls { cfl: 0.25, dstretch: 2e-3 }.ratio(&cfg()), 2.0);
+        assert_eq!(Controls { cfl: 0.75, dstretch: 1e-4 }.ratio(&cfg()), 1.5);
+        assert_eq!(Controls { cfl: 0.1, dstretch: f64::NAN }.ratio(&cfg()), f64::INFINITY);
     }
 
     #[test]

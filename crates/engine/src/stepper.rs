@@ -405,8 +405,7 @@ impl Stepper {
                 Err(e) if e.is_numerical() => Controls { cfl: f64::INFINITY, dstretch: f64::INFINITY },
                 Err(_) => return trial,
             };
-            let (ratio, _) = controls.worst(&ctl.cfg);
-            let accept = ratio <= 1.0 || !ctl.can_reject();
+            let accept = controls.ratio(&ctl.cfg) <= 1.0 || !ctl.can_reject();
             if accept {
                 // at the smallest step a failed control is accepted (and counted), a failed
                 // step is not: the run stops at its non-finite field
@@ -425,7 +424,8 @@ impl Stepper {
     /// Copy the state a substep changes into the controller's buffers.
     fn snapshot(&self, ctl: &mut Controller) {
         if let Some(s) = &self.suspension {
-            ctl.q.clone_from(&s.q);
+            ctl.q.resize(s.q.len(), 0.0);
+            parallel_copy(&mut ctl.q, &s.q);
         }
         if let Some(f) = &self.fiber {
             ctl.x.clone_from(&f.mover.x);
@@ -439,7 +439,7 @@ impl Stepper {
     /// Undo a substep: the state of the last [`Stepper::snapshot`].
     fn restore(&mut self, ctl: &Controller) -> Result<(), EngineError> {
         if let Some(s) = self.suspension.as_mut() {
-            s.q.copy_from_slice(&ctl.q);
+            parallel_copy(&mut s.q, &ctl.q);
         }
         if let Some(f) = self.fiber.as_mut() {
             f.mover.x.copy_from_slice(&ctl.x);
@@ -575,6 +575,11 @@ impl Stepper {
 /// A fiber point this many box sides from the centre has blown up (no flow of a stable scene
 /// carries it there; far below where the kernel loses its sub-cell position, 2⁵² cells).
 const FAR_BOXES: f64 = 1e6;
+
+/// `dst = src` in chunks over the threads (Q is 6 n³ values: 12.6 MB at n = 64).
+fn parallel_copy(dst: &mut [f64], src: &[f64]) {
+    dst.par_chunks_mut(1 << 15).zip(src.par_chunks(1 << 15)).for_each(|(d, s)| d.copy_from_slice(s));
+}
 
 /// The time step must be positive and finite.
 pub(crate) fn check_dt(dt: f64) -> Result<(), EngineError> {
