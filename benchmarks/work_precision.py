@@ -209,7 +209,7 @@ def figure(results, path):
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4), constrained_layout=True)
     for ax, k, name in zip(axes, range(3), ("fiber X", "Q", "u")):
         for scheme, marker in (("explicit", "o"), ("implicit", "s"), ("explicit, adaptive", "^"), ("implicit, adaptive", "v")):
-            pts = [(w, e[k]) for s, c, w, e in results if s == scheme]
+            pts = sorted((w, e[k]) for s, c, w, e in results if s == scheme)
             if pts:
                 w, e = zip(*pts)
                 ax.loglog(w, e, marker=marker, label=scheme)
