@@ -102,7 +102,7 @@ def main():
                  "explicit seeds' range. Observables as in docs/reproduction.md. Wall: each run's stepping time as it "
                  "recorded it, with one or two threads and loads of 1 to 5 across the runs (docs/time.md says which), so "
                  "walls of different groups compare only roughly; steps evaluated: the fixed step's steps, the adaptive step's substeps "
-                 "taken plus undone, each about one step's cost (docs/time.md), independent of the load. 'explicit "
+                 "taken plus undone, each about one step's cost (docs/time.md), independent of the load; per run, the wall per step evaluated and the part of it the step's phase timers account for (the rest: output, and the adaptive step's snapshot and controls). 'explicit "
                  "adaptive 0.001': time.adaptive with max_dstretch = 0.001, dt the ladder's largest step.")
         write(args.long_name, header("Long runs: the paper's statistics by fiber scheme and dt", notes) + "\n"
               + long_runs(args.long))
@@ -156,6 +156,7 @@ def long_runs(paths) -> str:
     groups: dict = {}
     walls: dict = {}
     evaluated: dict = {}
+    per_step: dict = {}
     for p in paths:
         with open_run(p) as run:
             t = run.scene.time
@@ -171,13 +172,19 @@ def long_runs(paths) -> str:
             work = (np.nansum(run.diagnostic("substeps")[1:]) + np.nansum(run.diagnostic("rejected_steps")[1:])
                     if "substeps" in names else run.steps[-1])
             evaluated.setdefault(key, []).append(int(work))
+            from activefiber.simulation import PHASES
+
+            phases = sum(np.nansum(run.timing(p)) for p in PHASES)
+            per_step.setdefault(key, []).append((1e3 * wall / work, 1e3 * phases / work))
     # the reference: the explicit group with the most runs (a seed spread), then the largest dt
     explicit = sorted((k for k in groups if k[0] == "explicit"),
                       key=lambda k: (-sum(len(v) for v in groups[k].values()), -k[1]))
     ref = groups[explicit[0]] if explicit else {}
     keys = sorted(groups, key=lambda k: (k[0] != "explicit", k[1]))
-    lines = ["| scheme, dt | wall per run (s) | steps evaluated per run |", "|---|---:|---:|"]
-    lines += [f"| {k[0]}, {k[1]:.4g} | {min(walls[k]):.0f}–{max(walls[k]):.0f} | {min(evaluated[k])}–{max(evaluated[k])} |"
+    lines = ["| scheme, dt | wall per run (s) | steps evaluated per run | ms per step evaluated | of which the step's phases |",
+             "|---|---:|---:|---:|---:|"]
+    lines += [f"| {k[0]}, {k[1]:.4g} | {min(walls[k]):.0f}–{max(walls[k]):.0f} | {min(evaluated[k])}–{max(evaluated[k])} | "
+              + ", ".join(f"{w:.0f}" for w, _ in per_step[k]) + " | " + ", ".join(f"{p:.0f}" for _, p in per_step[k]) + " |"
               for k in keys]
     lines += ["", "| observable | β | " + " | ".join(f"{k[0]}, dt {k[1]:.3g}" for k in keys) + " | difference / explicit seed spread |",
               "|---|---:|" + "---:|" * (len(keys) + 1)]
