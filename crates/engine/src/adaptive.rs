@@ -15,16 +15,16 @@
 //! There is no control on the change of Q itself: the implicit diffusion relaxes Q's stiff
 //! modes (the boundary layer the wall's anchoring forms in the first steps) almost completely
 //! in one step whatever Δt, so the change per step does not fall with Δt there and a bound on
-//! it would reject every step (measured: max |ΔQ| = 0.11 in the first step of the paper scene
-//! at n = 32, both at Δt = 0.034 and 0.28).
+//! it would reject every step (max |ΔQ| = 0.105–0.113 in the first step of the paper scene at
+//! n = 32 for Δt from 0.0038 to 0.28, `benchmarks/results/adaptive_controls.md`).
 //!
 //! A substep whose largest ratio value / tolerance exceeds 1, or that produced a non-finite
 //! field, is undone (the state is restored from a snapshot taken before it) and retried one
 //! level down. At the smallest step a substep over a tolerance is accepted and counted
 //! ([`crate::AdaptiveReport::forced`]): the paper scene's first step relaxes the initial
-//! fiber's residual stretch by more than a tight tolerance at any Δt (measured: the runs with
-//! `max_dstretch` 1e-4 were rejected down to C = 10 h²/K at step 1), and such a transient
-//! should not stop a run; a non-finite substep there stops it, naming the field. After [`GROW_AFTER`] accepted substeps in a row with every ratio below
+//! fiber's residual stretch by more than a tight tolerance at any Δt (at `max_dstretch` 1e-4,
+//! 13 of the first step's 16 substeps at the smallest step, `benchmarks/results/adaptive_controls.md`),
+//! and such a transient should not stop a run; a non-finite substep there stops it, naming the field. After [`GROW_AFTER`] accepted substeps in a row with every ratio below
 //! [`GROW_BELOW`] the step moves one level up, when the time is a multiple of the larger step
 //! (so a macro step ends exactly at its time). Both thresholds follow from the first-order
 //! scheme: each ratio scales like Δt, so after a doubling a ratio below 0.4 stays below 0.8.
