@@ -167,7 +167,7 @@ struct SphereParts<'a> {
 }
 
 impl SphereParts<'_> {
-    fn factor(&self, grid: Grid, kernel: &'static dyn Kernel, op: Operator, name: &'static str, built: &mut Vec<BuiltFactor>) -> Result<activefiber_sphere::SpdFactor, EngineError> {
+    fn factor(&self, grid: Grid, kernel: &'static dyn Kernel, op: Operator, name: &'static str, built: &mut Vec<BuiltFactor>) -> Result<activefiber_sphere::BoundaryFactor, EngineError> {
         let tikhonov = self.options.tikhonov;
         let key = self.cache.as_ref().map(|c| (c, factor_key(&grid, kernel, &self.markers, op, tikhonov)));
         let (factor, info) = mobility_factor(grid, kernel, &self.markers, op, tikhonov, key)?;

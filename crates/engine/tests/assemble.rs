@@ -93,7 +93,7 @@ fn the_full_model_in_a_sphere_carries_its_velocity_and_resumes_bitwise() {
     let grid = Grid::new(N, 4.0).unwrap();
     resumes_bitwise_from_the_carried_velocity(|| {
         let mut cfg = full_model(grid, false);
-        cfg.domain = DomainConfig::Sphere { options: activefiber_sphere::DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None }, nu: 0.1 };
+        cfg.domain = DomainConfig::Sphere { options: activefiber_sphere::DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None, ..Default::default() }, nu: 0.1 };
         cfg
     });
 }

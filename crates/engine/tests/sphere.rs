@@ -34,7 +34,7 @@ fn isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exterior_hol
     // exterior holds the anisotropic anchoring extended radially
     let grid = Grid::new(16, 4.0).unwrap();
     let k = kernel("bkp6").unwrap();
-    let opts = DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None };
+    let opts = DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None, ..Default::default() };
     let markers = scene_markers(&grid, k, &opts).unwrap();
     let (stokes, _) = mobility_factor(grid, k, &markers, Operator::Stokes, 0.0, None).unwrap();
     let kappa = 1e-3;

@@ -4,7 +4,7 @@
 use crate::arrays::{check_shape, f64_array};
 use crate::call::{detached, detached_interruptible};
 use crate::grid::PyPeriodicGrid;
-use activefiber_sphere::{DomainOptions, FactorInfo, SphereDomain, SphereError};
+use activefiber_sphere::{DomainOptions, FactorInfo, MarkerSet, SphereDomain, SphereError};
 use ndarray::{Array2, Array3, Array4, ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyArray4, PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -45,11 +45,13 @@ fn point_array<'py>(py: Python<'py>, flat: &[f64]) -> Bound<'py, PyArray2<f64>> 
 #[pymethods]
 impl PySphereDomain {
     #[new]
-    #[pyo3(signature = (grid, radius, marker_spacing, inset, kernel, tikhonov, cache_dir))]
-    fn new(py: Python<'_>, grid: PyRef<'_, PyPeriodicGrid>, radius: f64, marker_spacing: f64, inset: f64, kernel: &str, tikhonov: f64, cache_dir: Option<PathBuf>) -> PyResult<Self> {
+    #[pyo3(signature = (grid, radius, marker_spacing, inset, kernel, tikhonov, cache_dir, markers))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(py: Python<'_>, grid: PyRef<'_, PyPeriodicGrid>, radius: f64, marker_spacing: f64, inset: f64, kernel: &str, tikhonov: f64, cache_dir: Option<PathBuf>, markers: &str) -> PyResult<Self> {
         let k = activefiber_ib::kernel(kernel).map_err(|e| PyValueError::new_err(format!("kernel: {e}")))?;
         let g = grid.grid;
-        let opts = DomainOptions { radius, spacing_h: marker_spacing, inset_h: inset, tikhonov, cache_dir };
+        let markers = MarkerSet::parse(markers).map_err(crate::errors::to_pyerr)?;
+        let opts = DomainOptions { radius, spacing_h: marker_spacing, inset_h: inset, tikhonov, cache_dir, markers };
         let d = detached(py, || SphereDomain::new(g, k, opts))?;
         Ok(PySphereDomain { inner: Mutex::new(d) })
     }
@@ -85,6 +87,7 @@ impl PySphereDomain {
         let d = self.lock();
         let out = PyDict::new(py);
         out.set_item("nb", d.markers().len())?;
+        out.set_item("markers", d.markers().set().name())?;
         out.set_item("marker_spacing", d.options().spacing_h * d.grid().h())?;
         out.set_item("marker_radius", d.markers().radius)?;
         let (stokes, helmholtz) = d.factor_infos();

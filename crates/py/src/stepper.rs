@@ -8,7 +8,7 @@ use activefiber_engine::{AdaptiveConfig, DomainConfig, FiberConfig, StepConfig, 
 use activefiber_fiber::{Chains, FiberParams};
 use activefiber_grid::Grid;
 use activefiber_ib::kernel;
-use activefiber_sphere::DomainOptions;
+use activefiber_sphere::{DomainOptions, MarkerSet};
 use ndarray::{Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4};
 use pyo3::exceptions::PyValueError;
@@ -57,6 +57,7 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
                 inset_h: field(scene, "domain", "marker_inset")?,
                 tikhonov: field(scene, "domain", "tikhonov")?,
                 cache_dir: cache_dir.map(Into::into),
+                markers: MarkerSet::parse(&field::<String>(scene, "domain", "markers")?).map_err(|e| PyValueError::new_err(format!("domain.{e}")))?,
             },
             nu: field(scene, "suspension", "nu")?,
         },

@@ -2,10 +2,14 @@
 //!
 //! File layout (little endian): magic `AFCHOL01`, key length (u64) and key text, dimension
 //! (u64), shift and condition (f64), the lower triangle packed by columns (f64), and a
-//! checksum (u64) of everything before it. A file whose magic, key, size or checksum does not
-//! match is reported and ignored (the caller rebuilds and overwrites it), never used. Files are
-//! written to a temporary name and renamed, so a crash never leaves a half-written cache entry.
+//! checksum (u64) of everything before it. A block factor (a symmetric marker set) is magic
+//! `AFCHOL02`, the key, the block count (u64), the whole matrix's shift and condition (f64), then
+//! per block its dimension (u64), condition (f64) and packed lower triangle, and the checksum.
+//! A file whose magic, key, size, layout or checksum does not match is reported and ignored (the
+//! caller rebuilds and overwrites it), never used. Files are written to a temporary name and
+//! renamed, so a crash never leaves a half-written cache entry.
 
+use crate::blocks::{BlockFactor, BoundaryFactor};
 use crate::{SpdFactor, SphereError};
 use faer::Mat;
 use std::fs;
@@ -13,6 +17,7 @@ use std::io::{Read, Write};
 use std::path::PathBuf;
 
 const MAGIC: &[u8; 8] = b"AFCHOL01";
+const MAGIC_BLOCKS: &[u8; 8] = b"AFCHOL02";
 /// Bump when the meaning of a cached factor changes (markers, kernels, operators).
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -58,7 +63,7 @@ pub struct FactorCache {
 
 /// What a cache lookup found.
 pub enum Lookup {
-    Hit(SpdFactor),
+    Hit(BoundaryFactor),
     Miss,
     /// A file was there but unusable (the reason); it will be rebuilt.
     Rejected(String),
@@ -73,7 +78,8 @@ impl FactorCache {
         self.dir.join(key.file_name())
     }
 
-    pub fn load(&self, key: &CacheKey) -> Lookup {
+    /// The factor stored for `key`; `components` (unknowns per marker) rebuilds a block factor.
+    pub fn load(&self, key: &CacheKey, components: usize) -> Lookup {
         let path = self.path(key);
         let mut bytes = Vec::new();
         match fs::File::open(&path) {
@@ -84,13 +90,13 @@ impl FactorCache {
             }
             Err(_) => return Lookup::Miss,
         }
-        match decode(&bytes, key) {
+        match decode(&bytes, key, components) {
             Ok(f) => Lookup::Hit(f),
             Err(reason) => Lookup::Rejected(reason),
         }
     }
 
-    pub fn store(&self, key: &CacheKey, factor: &SpdFactor) -> Result<PathBuf, SphereError> {
+    pub fn store(&self, key: &CacheKey, factor: &BoundaryFactor) -> Result<PathBuf, SphereError> {
         let path = self.path(key);
         let err = |reason: String| SphereError::Cache { path: path.display().to_string(), reason };
         fs::create_dir_all(&self.dir).map_err(|e| err(format!("cannot create the folder: {e}")))?;
@@ -110,19 +116,30 @@ impl FactorCache {
     }
 }
 
-fn encode(key: &CacheKey, factor: &SpdFactor) -> Vec<u8> {
-    let n = factor.dim();
-    let l = factor.lower();
-    let mut out = Vec::with_capacity(48 + key.0.len() + 4 * n * (n + 1));
-    out.extend_from_slice(MAGIC);
+fn encode(key: &CacheKey, factor: &BoundaryFactor) -> Vec<u8> {
+    let parts = factor.parts();
+    let packed: usize = parts.iter().map(|f| 4 * f.dim() * (f.dim() + 1)).sum();
+    let mut out = Vec::with_capacity(64 + key.0.len() + 16 * parts.len() + packed);
+    let dense = matches!(factor, BoundaryFactor::Dense(_));
+    out.extend_from_slice(if dense { MAGIC } else { MAGIC_BLOCKS });
     out.extend_from_slice(&(key.0.len() as u64).to_le_bytes());
     out.extend_from_slice(key.0.as_bytes());
-    out.extend_from_slice(&(n as u64).to_le_bytes());
-    out.extend_from_slice(&factor.shift.to_le_bytes());
-    out.extend_from_slice(&factor.condition.to_le_bytes());
-    for j in 0..n {
-        for i in j..n {
-            out.extend_from_slice(&l[(i, j)].to_le_bytes());
+    if !dense {
+        out.extend_from_slice(&(parts.len() as u64).to_le_bytes());
+        out.extend_from_slice(&factor.shift().to_le_bytes());
+        out.extend_from_slice(&factor.condition().to_le_bytes());
+    }
+    for f in parts {
+        out.extend_from_slice(&(f.dim() as u64).to_le_bytes());
+        if dense {
+            out.extend_from_slice(&f.shift.to_le_bytes());
+        }
+        out.extend_from_slice(&f.condition.to_le_bytes());
+        let l = f.lower();
+        for j in 0..f.dim() {
+            for i in j..f.dim() {
+                out.extend_from_slice(&l[(i, j)].to_le_bytes());
+            }
         }
     }
     let sum = checksum(&out);
@@ -150,19 +167,37 @@ impl<'a> Cursor<'a> {
     }
 }
 
-fn decode(bytes: &[u8], key: &CacheKey) -> Result<SpdFactor, String> {
+/// The most blocks a file may hold (a dense factor is 1, a symmetric set's 8).
+const MAX_BLOCKS: u64 = 8;
+
+fn decode(bytes: &[u8], key: &CacheKey, components: usize) -> Result<BoundaryFactor, String> {
     let mut c = Cursor { bytes, pos: 0 };
-    if c.take(8)? != MAGIC {
-        return Err("not an activefiber factor file".into());
-    }
+    let dense = match c.take(8)? {
+        m if m == MAGIC => true,
+        m if m == MAGIC_BLOCKS => false,
+        _ => return Err("not an activefiber factor file".into()),
+    };
     let klen = c.u64()? as usize;
     if c.take(klen)? != key.0.as_bytes() {
         return Err("written for other inputs (key mismatch)".into());
     }
-    let n = c.u64()? as usize;
-    let shift = c.f64()?;
-    let condition = c.f64()?;
-    let body = c.take(8 * n * (n + 1) / 2)?;
+    let (count, whole) = if dense {
+        (1, None)
+    } else {
+        let count = c.u64()?;
+        if count == 0 || count > MAX_BLOCKS {
+            return Err(format!("{count} blocks (at most {MAX_BLOCKS})"));
+        }
+        (count as usize, Some((c.f64()?, c.f64()?)))
+    };
+    let mut parts = Vec::with_capacity(count);
+    for _ in 0..count {
+        let n = c.u64()? as usize;
+        let shift = if dense { c.f64()? } else { whole.map_or(0.0, |w| w.0) };
+        let condition = c.f64()?;
+        let body = c.take(n.checked_mul(n + 1).ok_or("truncated")? * 4)?;
+        parts.push((n, shift, condition, body));
+    }
     let end = c.pos;
     let stored = c.u64()?;
     if c.pos != bytes.len() {
@@ -171,15 +206,21 @@ fn decode(bytes: &[u8], key: &CacheKey) -> Result<SpdFactor, String> {
     if checksum(&bytes[..end]) != stored {
         return Err("checksum mismatch (corrupt file)".into());
     }
-    let mut l = Mat::<f64>::zeros(n, n);
-    let mut k = 0;
-    for j in 0..n {
-        for i in j..n {
-            l[(i, j)] = f64::from_le_bytes(body[8 * k..8 * k + 8].try_into().unwrap());
-            k += 1;
+    let mut factors = parts.into_iter().map(|(n, shift, condition, body)| {
+        let mut l = Mat::<f64>::zeros(n, n);
+        let mut k = 0;
+        for j in 0..n {
+            for i in j..n {
+                l[(i, j)] = f64::from_le_bytes(body[8 * k..8 * k + 8].try_into().unwrap());
+                k += 1;
+            }
         }
+        SpdFactor::from_lower(l, shift, condition)
+    });
+    match whole {
+        None => Ok(BoundaryFactor::Dense(factors.next().expect("one part"))),
+        Some((shift, condition)) => BlockFactor::from_blocks(factors.collect(), components, shift, condition).map(BoundaryFactor::Blocks).map_err(|e| e.to_string()),
     }
-    Ok(SpdFactor::from_lower(l, shift, condition))
 }
 
 #[cfg(test)]
@@ -196,11 +237,11 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("afcache-test-{}", std::process::id()));
         let cache = FactorCache::new(&dir);
         let key = CacheKey::new("stokes", &[("n", "32".into()), ("kappa", "0".into())]);
-        assert!(matches!(cache.load(&key), Lookup::Miss));
+        assert!(matches!(cache.load(&key, 1), Lookup::Miss));
         let f = factor();
-        let path = cache.store(&key, &f).unwrap();
-        match cache.load(&key) {
-            Lookup::Hit(g) => {
+        let path = cache.store(&key, &BoundaryFactor::Dense(factor())).unwrap();
+        match cache.load(&key, 1) {
+            Lookup::Hit(BoundaryFactor::Dense(g)) => {
                 assert_eq!(g.dim(), 6);
                 for j in 0..6 {
                     for i in 0..6 {
@@ -214,16 +255,16 @@ mod tests {
         // a different key maps to a different file; if forced onto this one it is rejected
         let other = CacheKey::new("stokes", &[("n", "64".into()), ("kappa", "0".into())]);
         fs::copy(&path, cache.path(&other)).unwrap();
-        assert!(matches!(cache.load(&other), Lookup::Rejected(r) if r.contains("key mismatch")));
+        assert!(matches!(cache.load(&other, 1), Lookup::Rejected(r) if r.contains("key mismatch")));
         // flip one byte of the factor
         let mut bytes = fs::read(&path).unwrap();
         let k = bytes.len() - 20;
         bytes[k] ^= 0x40;
         fs::write(&path, &bytes).unwrap();
-        assert!(matches!(cache.load(&key), Lookup::Rejected(r) if r.contains("checksum")));
+        assert!(matches!(cache.load(&key, 1), Lookup::Rejected(r) if r.contains("checksum")));
         // truncation
         fs::write(&path, &bytes[..bytes.len() - 9]).unwrap();
-        assert!(matches!(cache.load(&key), Lookup::Rejected(_)));
+        assert!(matches!(cache.load(&key, 1), Lookup::Rejected(_)));
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -8,8 +8,9 @@
 //! with the factor of `M = B* L⁻¹ B` formed once. Each solve is two periodic solves, one
 //! interpolation, one spreading and one pair of triangular solves; buffers are held here.
 
-use crate::mobility::{form, Operator};
-use crate::{CacheKey, FactorCache, Lookup, Markers, SpdFactor, SphereError};
+use crate::blocks::BoundaryFactor;
+use crate::mobility::Operator;
+use crate::{CacheKey, FactorCache, Lookup, Markers, SphereError};
 use activefiber_grid::{Grid, HelmholtzSolver, NodeKind, StokesSolver};
 use activefiber_ib::{Kernel, Placement, Spreader};
 use faer::MatMut;
@@ -29,23 +30,25 @@ pub struct FactorInfo {
     pub cache_note: Option<String>,
 }
 
-/// Build or load the factor of the mobility of `op`.
-pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(SpdFactor, FactorInfo), SphereError> {
+/// Build or load the factor of the mobility of `op`: 8 blocks on a reflection-symmetric marker
+/// set, one dense matrix otherwise.
+pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(BoundaryFactor, FactorInfo), SphereError> {
     let t0 = Instant::now();
     let mut note = None;
+    let info = |f: &BoundaryFactor, from_cache: bool, cache_note: Option<String>| FactorInfo { dim: f.dim(), condition: f.condition(), shift: f.shift(), seconds: t0.elapsed().as_secs_f64(), bytes: f.bytes(), from_cache, cache_note };
     if let Some((cache, key)) = &cache {
-        match cache.load(key) {
-            Lookup::Hit(f) => {
-                let dim = f.dim();
-                let info = FactorInfo { dim, condition: f.condition, shift: f.shift, seconds: t0.elapsed().as_secs_f64(), bytes: (8 * dim * dim) as u64, from_cache: true, cache_note: None };
+        match cache.load(key, op.components()) {
+            // the key names the marker set and count; the layout is checked all the same
+            Lookup::Hit(f) if f.dim() == op.components() * markers.len() && matches!(f, BoundaryFactor::Blocks(_)) == markers.octant.is_some() => {
+                let info = info(&f, true, None);
                 return Ok((f, info));
             }
+            Lookup::Hit(f) => note = Some(format!("a factor of {} unknowns in {} part(s), not this marker set's", f.dim(), f.parts().len())),
             Lookup::Rejected(reason) => note = Some(reason),
             Lookup::Miss => {}
         }
     }
-    let m = form(grid, kernel, &markers.points, op)?;
-    let f = SpdFactor::new(m, tikhonov)?;
+    let f = BoundaryFactor::form(grid, kernel, markers, op, tikhonov)?;
     // an interrupt during the factorization (which cannot stop midway) is honoured here, before
     // anything is cached
     if crate::interrupt::requested() {
@@ -58,8 +61,7 @@ pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Marker
             note = Some(format!("not cached: {e}"));
         }
     }
-    let dim = f.dim();
-    let info = FactorInfo { dim, condition: f.condition, shift: f.shift, seconds: t0.elapsed().as_secs_f64(), bytes: (8 * dim * dim) as u64, from_cache: false, cache_note: note };
+    let info = info(&f, false, note);
     Ok((f, info))
 }
 
@@ -73,7 +75,7 @@ fn as_columns(values: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
 pub struct ConstrainedStokes {
     stokes: StokesSolver,
     markers: Spreader,
-    factor: SpdFactor,
+    factor: BoundaryFactor,
     rhs: Vec<f64>,
     lambda: Vec<f64>,
     /// Multiplier of the last solve (`Nb × 3`, point-major): the force the wall exerts.
@@ -81,10 +83,10 @@ pub struct ConstrainedStokes {
 }
 
 impl ConstrainedStokes {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: SpdFactor) -> Result<Self, SphereError> {
+    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Faces);
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
-        Ok(ConstrainedStokes { stokes: StokesSolver::new(grid), markers: sp, factor, rhs: vec![0.0; 3 * grid.size()], lambda: vec![0.0; 3 * markers.len()], last_multiplier_norm: 0.0 })
+        Ok(ConstrainedStokes { stokes: StokesSolver::new(grid), markers: sp, factor: factor.into(), rhs: vec![0.0; 3 * grid.size()], lambda: vec![0.0; 3 * markers.len()], last_multiplier_norm: 0.0 })
     }
 
     /// Face velocity `u` (3 n³) with no slip at the markers for the face force `f` (3 n³).
@@ -115,17 +117,17 @@ pub struct ConstrainedHelmholtz {
     helmholtz: HelmholtzSolver,
     kappa: f64,
     markers: Spreader,
-    factor: SpdFactor,
+    factor: BoundaryFactor,
     rhs: Vec<f64>,
     at_markers: Vec<f64>,
     columns: Vec<f64>,
 }
 
 impl ConstrainedHelmholtz {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: SpdFactor) -> Result<Self, SphereError> {
+    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Nodes(NodeKind::Center));
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
-        Ok(ConstrainedHelmholtz { helmholtz: HelmholtzSolver::new(grid), kappa, markers: sp, factor, rhs: Vec::new(), at_markers: Vec::new(), columns: Vec::new() })
+        Ok(ConstrainedHelmholtz { helmholtz: HelmholtzSolver::new(grid), kappa, markers: sp, factor: factor.into(), rhs: Vec::new(), at_markers: Vec::new(), columns: Vec::new() })
     }
 
     pub fn kappa(&self) -> f64 {

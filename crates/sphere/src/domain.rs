@@ -2,7 +2,7 @@
 //! every argument checked and the memory they need measured before any matrix is formed.
 
 use crate::mobility::Operator;
-use crate::{mobility_factor, CacheKey, ConstrainedHelmholtz, ConstrainedStokes, FactorCache, FactorInfo, Markers, SphereError};
+use crate::{mobility_factor, CacheKey, ConstrainedHelmholtz, ConstrainedStokes, FactorCache, FactorInfo, MarkerSet, Markers, SphereError};
 use activefiber_grid::Grid;
 use activefiber_ib::Kernel;
 use std::path::PathBuf;
@@ -27,11 +27,13 @@ pub struct DomainOptions {
     pub tikhonov: f64,
     /// Folder of cached factors, or `None` for no cache.
     pub cache_dir: Option<PathBuf>,
+    /// The marker set (its factors: 8 blocks for the symmetric one, dense for Fibonacci).
+    pub markers: MarkerSet,
 }
 
 impl Default for DomainOptions {
     fn default() -> Self {
-        DomainOptions { radius: 1.0, spacing_h: DEFAULT_SPACING_H, inset_h: DEFAULT_INSET_H, tikhonov: 0.0, cache_dir: None }
+        DomainOptions { radius: 1.0, spacing_h: DEFAULT_SPACING_H, inset_h: DEFAULT_INSET_H, tikhonov: 0.0, cache_dir: None, markers: MarkerSet::default() }
     }
 }
 
@@ -88,9 +90,9 @@ pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> 
         });
     }
     // the matrices' memory is checked from the marker count before the markers are placed
-    let count = Markers::count_for_spacing(r - opts.inset_h * h, s * h)?;
-    check_memory(matrix_bytes(count, 1))?;
-    Markers::fibonacci(r - opts.inset_h * h, count)
+    let count = opts.markers.count(Markers::count_for_spacing(r - opts.inset_h * h, s * h)?);
+    check_memory(opts.markers.matrix_bytes(matrix_bytes(count, 1)))?;
+    opts.markers.place(r - opts.inset_h * h, count)
 }
 
 /// The cache key of the factor of `op` for this scene.
@@ -105,7 +107,7 @@ pub fn factor_key(grid: &Grid, kernel: &dyn Kernel, markers: &Markers, op: Opera
             ("n", grid.n().to_string()),
             ("length", format!("{:e}", grid.length())),
             ("marker_radius", format!("{:e}", markers.radius)),
-            ("markers", format!("fibonacci {}", markers.len())),
+            ("markers", format!("{} {}", markers.set().name(), markers.len())),
             ("kernel", kernel.name().to_string()),
             ("kappa", format!("{kappa:e}")),
             ("tikhonov", format!("{tikhonov:e}")),
@@ -143,13 +145,13 @@ impl SphereDomain {
         (self.stokes.as_ref().map(|s| &s.1), self.helmholtz.iter().map(|(h, i)| (h.kappa(), i)).collect())
     }
 
-    fn factor(&self, op: Operator) -> Result<(crate::SpdFactor, FactorInfo), SphereError> {
+    fn factor(&self, op: Operator) -> Result<(crate::BoundaryFactor, FactorInfo), SphereError> {
         let extra = match op {
             Operator::Stokes => 9,
             Operator::Helmholtz { .. } => 1,
         };
         let nb = self.markers.len() as u64;
-        check_memory(8 * nb * nb * extra)?;
+        check_memory(self.markers.set().matrix_bytes(8 * nb * nb * extra))?;
         let cache = self.opts.cache_dir.as_ref().map(|d| (FactorCache::new(d), factor_key(&self.grid, self.kernel, &self.markers, op, self.opts.tikhonov)));
         mobility_factor(self.grid, self.kernel, &self.markers, op, self.opts.tikhonov, cache.as_ref().map(|(c, k)| (c, k.clone())))
     }

@@ -9,6 +9,7 @@
 //! A separate crate from `ib` because it is a different concern with a heavy dependency (faer)
 //! that the kernels do not need.
 
+mod blocks;
 mod cache;
 mod constrained;
 mod domain;
@@ -17,12 +18,14 @@ pub mod interrupt;
 mod markers;
 mod mobility;
 mod spd;
+mod symmetric;
 
+pub use blocks::{BlockFactor, BoundaryFactor};
 pub use cache::{CacheKey, FactorCache};
 use cache::Lookup;
 pub use constrained::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
 pub use domain::{factor_key, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
 pub use error::SphereError;
 pub use mobility::{form_with as form_mobility_with, Formation, Operator};
-pub use markers::Markers;
+pub use markers::{MarkerSet, Markers};
 pub use spd::SpdFactor;

@@ -1,6 +1,7 @@
-//! Quasi-uniform markers on a sphere: a Fibonacci lattice, with outward normals and equal
-//! area weights (the lattice is equal-area by construction: one point per latitude band of
-//! equal area).
+//! Quasi-uniform markers on a sphere, with outward normals and equal area weights: the
+//! Fibonacci lattice (equal-area by construction: one point per latitude band of equal area)
+//! or the reflection-symmetric set of `crate::symmetric` (one octant's equal-area cells and
+//! their 7 mirror images), chosen by [`MarkerSet`].
 
 use crate::SphereError;
 
@@ -17,19 +18,82 @@ pub struct Markers {
     pub normals: Vec<f64>,
     /// Area of the sphere per marker, `4π R² / N`.
     pub area: f64,
+    /// `Some(N₀)` for a reflection-symmetric set: marker `g N₀ + i` is octant marker `i`
+    /// reflected by `g` (bit `a` of `g` set: coordinate `a` negated), `N = 8 N₀`. `None` for a
+    /// set without that structure.
+    pub octant: Option<usize>,
+}
+
+/// Which marker set a sphere uses (the scene option `domain.markers`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MarkerSet {
+    /// Invariant under the three axis reflections: the mobility matrices split into 8 blocks.
+    Symmetric,
+    /// The Fibonacci lattice: dense mobility matrices.
+    Fibonacci,
+}
+
+impl MarkerSet {
+    pub const NAMES: [&'static str; 2] = ["symmetric", "fibonacci"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            MarkerSet::Symmetric => "symmetric",
+            MarkerSet::Fibonacci => "fibonacci",
+        }
+    }
+
+    /// The set named `name` (`"symmetric"` or `"fibonacci"`).
+    pub fn parse(name: &str) -> Result<Self, SphereError> {
+        match name {
+            "symmetric" => Ok(MarkerSet::Symmetric),
+            "fibonacci" => Ok(MarkerSet::Fibonacci),
+            other => Err(SphereError::Invalid { name: "markers", value: format!("{other:?}"), allowed: "\"symmetric\" or \"fibonacci\"".into() }),
+        }
+    }
+
+    /// The number of markers this set places for a target `count` (the symmetric set: the
+    /// nearest multiple of 8, at least 8).
+    pub fn count(self, count: usize) -> usize {
+        match self {
+            MarkerSet::Symmetric => 8 * (count.saturating_add(4) / 8).max(1),
+            MarkerSet::Fibonacci => count,
+        }
+    }
+
+    /// Place `count` markers (rounded by [`MarkerSet::count`]) on the sphere of `radius`.
+    pub fn place(self, radius: f64, count: usize) -> Result<Markers, SphereError> {
+        match self {
+            MarkerSet::Symmetric => Markers::symmetric(radius, self.count(count) / 8),
+            MarkerSet::Fibonacci => Markers::fibonacci(radius, count),
+        }
+    }
+
+    /// The bytes forming and holding factors takes for a marker set whose dense factors take
+    /// `dense` bytes: the symmetric set's blocks are 1/8 of them, and are assembled from the
+    /// octant's columns, another 1/8.
+    pub fn matrix_bytes(self, dense: u64) -> u64 {
+        match self {
+            MarkerSet::Symmetric => dense / 4,
+            MarkerSet::Fibonacci => dense,
+        }
+    }
+}
+
+impl Default for MarkerSet {
+    fn default() -> Self {
+        MarkerSet::Fibonacci
+    }
 }
 
 impl Markers {
     /// The Fibonacci lattice with `count` points.
     pub fn fibonacci(radius: f64, count: usize) -> Result<Self, SphereError> {
-        if !(radius.is_finite() && radius > 0.0) {
-            return Err(SphereError::Invalid { name: "radius", value: radius.to_string(), allowed: "a positive finite number".into() });
-        }
+        check_radius(radius)?;
         if count < 4 {
             return Err(SphereError::Invalid { name: "marker count", value: count.to_string(), allowed: "at least 4".into() });
         }
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        let mut points = Vec::with_capacity(3 * count);
         let mut normals = Vec::with_capacity(3 * count);
         for i in 0..count {
             let z = 1.0 - (2 * i + 1) as f64 / count as f64;
@@ -37,9 +101,15 @@ impl Markers {
             let phi = golden * i as f64;
             let n = [r * phi.cos(), r * phi.sin(), z];
             normals.extend_from_slice(&n);
-            points.extend(n.iter().map(|c| radius * c));
         }
-        Ok(Markers { radius, points, normals, area: 4.0 * std::f64::consts::PI * radius * radius / count as f64 })
+        Ok(Self::from_normals(radius, normals, None))
+    }
+
+    /// Markers at `radius` times the unit `normals` (`3 N`), with equal area weights.
+    pub(crate) fn from_normals(radius: f64, normals: Vec<f64>, octant: Option<usize>) -> Self {
+        let points = normals.iter().map(|c| radius * c).collect();
+        let area = 4.0 * std::f64::consts::PI * radius * radius / (normals.len() / 3) as f64;
+        Markers { radius, points, normals, area, octant }
     }
 
     /// The lattice whose mean nearest-neighbour distance is about `spacing` (same length unit
@@ -68,6 +138,14 @@ impl Markers {
         self.points.len() / 3
     }
 
+    /// Which set these markers are (a reflection-symmetric structure or none).
+    pub fn set(&self) -> MarkerSet {
+        match self.octant {
+            Some(_) => MarkerSet::Symmetric,
+            None => MarkerSet::Fibonacci,
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
@@ -89,6 +167,13 @@ impl Markers {
         }
         total / n as f64
     }
+}
+
+pub(crate) fn check_radius(radius: f64) -> Result<(), SphereError> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(SphereError::Invalid { name: "radius", value: radius.to_string(), allowed: "a positive finite number".into() });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -166,9 +166,16 @@ pub fn form(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Operato
 
 /// Form `B* L⁻¹ B` by the chosen method (both give the same matrix to round-off).
 pub fn form_with(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Operator, method: Formation) -> Result<Mat<f64>, SphereError> {
+    form_columns(grid, kernel, points, op, method, op.components() * points.len() / 3)
+}
+
+/// The first `ncols` columns of `B* L⁻¹ B` (`dim × ncols`): the block factors of a symmetric
+/// marker set need only the columns of the octant markers, which come first.
+pub(crate) fn form_columns(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Operator, method: Formation, ncols: usize) -> Result<Mat<f64>, SphereError> {
     let c = op.components();
     let nb = points.len() / 3;
     let dim = c * nb;
+    assert!(ncols <= dim, "{ncols} columns of a {dim} x {dim} matrix");
     let placement = op.placement();
     let mut all = Spreader::new(grid, kernel, placement);
     all.set_points(points).map_err(|e| SphereError::Invalid { name: "markers", value: format!("{nb} points"), allowed: e.to_string() })?;
@@ -186,11 +193,11 @@ pub fn form_with(grid: Grid, kernel: &'static dyn Kernel, points: &[f64], op: Op
             })
         })
         .collect();
-    let mut m = Mat::<f64>::zeros(dim, dim);
+    let mut m = Mat::<f64>::zeros(dim, ncols);
     // Column-major storage: column j is a contiguous slice of the matrix.
     let cols: Vec<(usize, &mut [f64])> = column_slices(&mut m);
     let nworkers = workers.len();
-    let per = dim.div_ceil(nworkers);
+    let per = ncols.div_ceil(nworkers).max(1);
     let mut chunks: Vec<Vec<(usize, &mut [f64])>> = (0..nworkers).map(|_| Vec::new()).collect();
     for (j, col) in cols {
         chunks[j / per].push((j, col));

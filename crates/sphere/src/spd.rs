@@ -18,12 +18,18 @@ pub struct SpdFactor {
 
 impl SpdFactor {
     /// Factor `a` in place: symmetrize `(A + Aᵀ)/2`, add `tikhonov × mean(diag)` to the diagonal.
-    pub fn new(mut a: Mat<f64>, tikhonov: f64) -> Result<Self, SphereError> {
+    pub fn new(a: Mat<f64>, tikhonov: f64) -> Result<Self, SphereError> {
+        check_tikhonov(tikhonov)?;
+        let n = a.nrows();
+        let mean_diag = (0..n).map(|i| a[(i, i)]).sum::<f64>() / n as f64;
+        Self::with_shift(a, tikhonov * mean_diag)
+    }
+
+    /// Factor `a` in place: symmetrize `(A + Aᵀ)/2`, add the absolute `shift` to the diagonal
+    /// (the blocks of one matrix share the shift of the whole).
+    pub(crate) fn with_shift(mut a: Mat<f64>, shift: f64) -> Result<Self, SphereError> {
         let n = a.nrows();
         assert_eq!(n, a.ncols(), "mobility matrix must be square");
-        if !(tikhonov.is_finite() && tikhonov >= 0.0) {
-            return Err(SphereError::Invalid { name: "tikhonov", value: tikhonov.to_string(), allowed: "a finite number >= 0".into() });
-        }
         for j in 0..n {
             for i in j + 1..n {
                 let s = 0.5 * (a[(i, j)] + a[(j, i)]);
@@ -31,8 +37,6 @@ impl SpdFactor {
                 a[(j, i)] = s;
             }
         }
-        let mean_diag = (0..n).map(|i| a[(i, i)]).sum::<f64>() / n as f64;
-        let shift = tikhonov * mean_diag;
         for i in 0..n {
             a[(i, i)] += shift;
         }
@@ -47,7 +51,7 @@ impl SpdFactor {
             }
         }
         let mut f = SpdFactor { l: a, shift, condition: f64::NAN };
-        f.condition = norm1 * f.inverse_norm1_estimate();
+        f.condition = norm1 * inverse_norm1_estimate(n, |x| f.solve_in_place(x));
         Ok(f)
     }
 
@@ -66,36 +70,54 @@ impl SpdFactor {
     }
 
     /// Overwrite the columns of `rhs` with `A⁻¹ rhs`.
-    pub fn solve_in_place(&self, mut rhs: MatMut<'_, f64>) {
-        let par = Par::rayon(0);
+    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
+        self.solve_in_place_with(rhs, Par::rayon(0));
+    }
+
+    /// As [`SpdFactor::solve_in_place`] with the given parallelism (the blocks of a
+    /// [`crate::BlockFactor`] are solved one per thread, each sequentially).
+    pub(crate) fn solve_in_place_with(&self, mut rhs: MatMut<'_, f64>, par: Par) {
         solve_lower_triangular_in_place(self.l.as_ref(), rhs.as_mut(), par);
         solve_upper_triangular_in_place(self.l.transpose(), rhs, par);
     }
 
-    /// Hager's estimate of `‖A⁻¹‖₁` from a few solves (A is symmetric, so `A⁻ᵀ = A⁻¹`).
-    fn inverse_norm1_estimate(&self) -> f64 {
-        let n = self.dim();
-        let mut x = Mat::<f64>::from_fn(n, 1, |_, _| 1.0 / n as f64);
-        let mut est = 0.0;
-        for iter in 0..5 {
-            let mut y = x.clone();
-            self.solve_in_place(y.as_mut());
-            let y_norm: f64 = y.col(0).iter().map(|v| v.abs()).sum();
-            if iter > 0 && y_norm <= est {
-                break;
-            }
-            est = y_norm;
-            let mut z = Mat::<f64>::from_fn(n, 1, |i, _| if y[(i, 0)] >= 0.0 { 1.0 } else { -1.0 });
-            self.solve_in_place(z.as_mut());
-            let (jmax, zmax) = (0..n).map(|i| (i, z[(i, 0)].abs())).fold((0, -1.0), |a, b| if b.1 > a.1 { b } else { a });
-            let ztx: f64 = (0..n).map(|i| z[(i, 0)] * x[(i, 0)]).sum();
-            if iter > 0 && zmax <= ztx {
-                break;
-            }
-            x = Mat::<f64>::from_fn(n, 1, |i, _| if i == jmax { 1.0 } else { 0.0 });
-        }
-        est
+    /// Bytes of the stored factor (a full `dim × dim` matrix).
+    pub fn bytes(&self) -> u64 {
+        8 * (self.dim() as u64).pow(2)
     }
+}
+
+/// Refuse a Tikhonov shift that is negative or not finite.
+pub(crate) fn check_tikhonov(tikhonov: f64) -> Result<(), SphereError> {
+    if !(tikhonov.is_finite() && tikhonov >= 0.0) {
+        return Err(SphereError::Invalid { name: "tikhonov", value: tikhonov.to_string(), allowed: "a finite number >= 0".into() });
+    }
+    Ok(())
+}
+
+/// Hager's estimate of `‖A⁻¹‖₁` of a symmetric `n × n` matrix (so `A⁻ᵀ = A⁻¹`) from a few
+/// applications of `solve` (which overwrites an `n × 1` column with `A⁻¹` of it).
+pub(crate) fn inverse_norm1_estimate(n: usize, mut solve: impl FnMut(MatMut<'_, f64>)) -> f64 {
+    let mut x = Mat::<f64>::from_fn(n, 1, |_, _| 1.0 / n as f64);
+    let mut est = 0.0;
+    for iter in 0..5 {
+        let mut y = x.clone();
+        solve(y.as_mut());
+        let y_norm: f64 = y.col(0).iter().map(|v| v.abs()).sum();
+        if iter > 0 && y_norm <= est {
+            break;
+        }
+        est = y_norm;
+        let mut z = Mat::<f64>::from_fn(n, 1, |i, _| if y[(i, 0)] >= 0.0 { 1.0 } else { -1.0 });
+        solve(z.as_mut());
+        let (jmax, zmax) = (0..n).map(|i| (i, z[(i, 0)].abs())).fold((0, -1.0), |a, b| if b.1 > a.1 { b } else { a });
+        let ztx: f64 = (0..n).map(|i| z[(i, 0)] * x[(i, 0)]).sum();
+        if iter > 0 && zmax <= ztx {
+            break;
+        }
+        x = Mat::<f64>::from_fn(n, 1, |i, _| if i == jmax { 1.0 } else { 0.0 });
+    }
+    est
 }
 
 /// Index of the first non-positive diagonal a failed factorization left behind (diagnostic).
