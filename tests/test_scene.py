@@ -106,6 +106,7 @@ def test_t_end_sets_the_step_count():
     ({"time": {"steps": 10**12}}, "time.steps"),
     ({"output": {"path": ""}}, "output.path"),
     ({"output": {"path": "."}}, "output.path"),
+    ({"domain": {"markers": "hexagonal"}}, "domain.markers"),
 ])
 def test_impossible_values_get_one_scene_error_naming_the_field(data, field):
     with pytest.raises(SceneError) as err:

@@ -9,6 +9,8 @@ SYM_COMPONENTS: list[tuple[int, int]]
 DEFAULT_MARKER_SPACING_H: float
 MAX_MARKER_SPACING_H: float
 DEFAULT_MARKER_INSET_H: float
+MARKER_SETS: list[str]
+DEFAULT_MARKERS: str
 FIBER_DT_CONSTANTS: dict[str, tuple[float, float]]
 
 def set_num_threads(n: int) -> None: ...
@@ -27,7 +29,7 @@ class PeriodicGrid:
     def solve_helmholtz(self, g: np.ndarray, kappa: float) -> np.ndarray: ...
 
 class SphereDomain:
-    def __init__(self, grid: PeriodicGrid, radius: float, marker_spacing: float, inset: float, kernel: str, tikhonov: float, cache_dir: str | None) -> None: ...
+    def __init__(self, grid: PeriodicGrid, radius: float, marker_spacing: float, inset: float, kernel: str, tikhonov: float, cache_dir: str | None, markers: str) -> None: ...
     @property
     def markers(self) -> np.ndarray: ...
     @property

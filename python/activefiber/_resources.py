@@ -29,15 +29,17 @@ def available_memory() -> int | None:
 
 
 def boundary_matrix_bytes_at_least(radius: float, spacing_h: float, inset_h: float, h: float,
-                                   helmholtz_levels: int = 1) -> float:
+                                   helmholtz_levels: int = 1, markers: str = "fibonacci") -> float:
     """A lower bound on the bytes of a sphere's dense boundary matrices (at least ten float64
     matrices of markers² entries, plus half of one for each Q factor of an adaptive step's
     extra levels), counting markers as if each covered an area of 2 (spacing h)², more than the
-    engine's: scene validation refuses with it, naming the field, before the engine is called,
-    and never refuses a scene the engine would accept."""
+    engine's; the symmetric marker set's 8 blocks hold 1/8 of that. Scene validation refuses with
+    it, naming the field, before the engine is called, and never refuses a scene the engine would
+    accept."""
     spacing, r = spacing_h * h, radius - inset_h * h
-    markers = 4.0 * math.pi * r * r / (2.0 * spacing * spacing) if spacing * spacing > 0 else math.inf
-    return (80.0 + 4.0 * (helmholtz_levels - 1)) * markers * markers
+    count = 4.0 * math.pi * r * r / (2.0 * spacing * spacing) if spacing * spacing > 0 else math.inf
+    blocks = 8.0 if markers == "symmetric" else 1.0
+    return (80.0 + 4.0 * (helmholtz_levels - 1)) * count * count / blocks
 
 
 def require_memory(nbytes: float, what: str) -> None:

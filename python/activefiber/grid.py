@@ -138,6 +138,10 @@ class PeriodicGrid:
 DEFAULT_MARKER_SPACING_H = _engine.DEFAULT_MARKER_SPACING_H
 MAX_MARKER_SPACING_H = _engine.MAX_MARKER_SPACING_H
 DEFAULT_MARKER_INSET_H = _engine.DEFAULT_MARKER_INSET_H
+#: The marker sets (``"symmetric"``: invariant under the axis reflections, factors in 8 blocks;
+#: ``"fibonacci"``: dense factors) and the default one (docs/sphere.md).
+MARKER_SETS = tuple(_engine.MARKER_SETS)
+DEFAULT_MARKERS = _engine.DEFAULT_MARKERS
 
 
 class SphereDomain:
@@ -167,6 +171,10 @@ class SphereDomain:
         negative puts the markers outside the radius).
     tikhonov : float
         Diagonal shift relative to the mean diagonal of each mobility matrix (default 0).
+    markers : str
+        ``"symmetric"`` (one octant's equal-area cells and their mirror images: the matrices
+        split into 8 blocks, 1/8 of the memory) or ``"fibonacci"`` (the Fibonacci lattice,
+        dense matrices); default ``DEFAULT_MARKERS``.
 
     Raises
     ------
@@ -175,13 +183,13 @@ class SphereDomain:
         available memory (the message gives the bytes), all before any matrix is formed.
     """
 
-    def __init__(self, grid: PeriodicGrid, radius: float = 1.0, marker_spacing: float = DEFAULT_MARKER_SPACING_H, kernel: str = "bkp6", cache_dir=None, inset: float = DEFAULT_MARKER_INSET_H, tikhonov: float = 0.0):
+    def __init__(self, grid: PeriodicGrid, radius: float = 1.0, marker_spacing: float = DEFAULT_MARKER_SPACING_H, kernel: str = "bkp6", cache_dir=None, inset: float = DEFAULT_MARKER_INSET_H, tikhonov: float = 0.0, markers: str = DEFAULT_MARKERS):
         if not isinstance(grid, PeriodicGrid):
             raise ValueError(f"grid = {grid!r} is not allowed: expected an activefiber.grid.PeriodicGrid")
         self.grid = grid
         # the engine checks every argument, and the matrices' memory from the marker count
         # before it places a marker
-        self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))
+        self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir), str(markers))
 
     @property
     def markers(self) -> np.ndarray:

@@ -63,6 +63,8 @@ class Domain:
     marker_inset    markers sit at radius - marker_inset h, in [-2, 2]; -0.45 (outside) measured best
     kernel          regularized delta function: "bkp6" (6-point C3, default) or "peskin4"
     tikhonov        relative diagonal shift of the boundary mobility matrices, >= 0 (0: none)
+    markers         boundary marker set: "symmetric" (mirror-symmetric, factors in 8 blocks: 1/8 of
+                    the memory) or "fibonacci" (dense factors); docs/sphere.md compares them
     """
 
     kind: str = _spec("sphere", "sphere or periodic", choices=("sphere", "periodic"))
@@ -74,6 +76,7 @@ class Domain:
     marker_inset: float = _spec(_engine.DEFAULT_MARKER_INSET_H, "marker inset [h], in [-2, 2]", lambda v: -2 <= v <= 2)
     kernel: str = _spec("bkp6", "bkp6 or peskin4", choices=("bkp6", "peskin4"))
     tikhonov: float = _spec(0.0, ">= 0", _nonneg)
+    markers: str = _spec(_engine.DEFAULT_MARKERS, " or ".join(_engine.MARKER_SETS), choices=tuple(_engine.MARKER_SETS))
 
     @property
     def h(self) -> float:
@@ -396,10 +399,10 @@ class Scene:
         parts = {"domain.n": (d.n, 640.0 * float(d.n) ** 3),
                  "tracers.count": (self.tracers.count, 400.0 * self.tracers.count)}
         matrices = 0.0
-        if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset"):
+        if d.kind == "sphere" and valid("domain.radius", "domain.marker_spacing", "domain.marker_inset", "domain.markers"):
             # n and the spacing (in h) set the marker count together: blame the spacing if lowered
             levels = self.time.adaptive_levels if self.time.adaptive and valid("time.adaptive_levels") else 1
-            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h, levels)
+            matrices = boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h, levels, d.markers)
             key = "domain.marker_spacing" if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else "domain.n"
             value, grid = parts.get(key, (d.marker_spacing, 0.0))
             parts[key] = (value, grid + matrices)

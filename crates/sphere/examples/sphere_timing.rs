@@ -6,10 +6,15 @@
 //!
 //! `sphere_timing solve DIM`: seconds of one pair of triangular solves with a DIM × DIM
 //! Cholesky factor against one dense mat-vec of the same size (the explicit-inverse option).
+//!
+//! `sphere_timing sets N LENGTH REPEATS`: for the Fibonacci and the symmetric marker set at the
+//! default spacing and inset, the bytes and formation seconds of the Stokes and one Helmholtz
+//! (κ = 0.01) factor, then REPEATS rounds of one constrained Stokes solve plus one six-field
+//! Helmholtz solve per set, the sets interleaved within each round (one JSON line per set).
 
 use activefiber_grid::Grid;
 use activefiber_ib::kernel;
-use activefiber_sphere::{form_mobility_with, Formation, Markers, Operator, SpdFactor};
+use activefiber_sphere::{form_mobility_with, DomainOptions, Formation, MarkerSet, Markers, Operator, SpdFactor, SphereDomain};
 use faer::Mat;
 use std::time::Instant;
 
@@ -57,6 +62,39 @@ fn main() {
             let mv = t.elapsed().as_secs_f64() / reps as f64;
             println!("{{\"dim\": {dim}, \"triangular_pair\": {tri:e}, \"dense_matvec\": {mv:e}, \"check\": {acc:e}}}");
         }
-        _ => panic!("usage: sphere_timing formation N LENGTH SPACING_H MARKERS | solve DIM"),
+        Some("sets") => {
+            let (n, length, repeats): (usize, f64, usize) = (arg(&args, 2), arg(&args, 3), arg(&args, 4));
+            let grid = Grid::new(n, length).unwrap();
+            let kappa = 0.01;
+            let size = grid.size();
+            let mut doms = Vec::new();
+            for set in [MarkerSet::Fibonacci, MarkerSet::Symmetric] {
+                let mut d = SphereDomain::new(grid, kernel("bkp6").unwrap(), DomainOptions { markers: set, ..Default::default() }).unwrap();
+                let st = d.prepare_stokes().unwrap().clone();
+                d.prepare_helmholtz(kappa).unwrap();
+                let hm = d.factor_infos().1[0].1.clone();
+                doms.push((set, d, st, hm, Vec::new()));
+            }
+            let f: Vec<f64> = (0..3 * size).map(|p| ((p % size) as f64 * 0.013 + (p / size) as f64).sin()).collect();
+            let g: Vec<f64> = (0..6 * size).map(|p| ((p % size) as f64 * 0.007).cos() + (p / size) as f64).collect();
+            let (mut u, mut phi) = (vec![0.0; 3 * size], vec![0.0; 6 * size]);
+            for _ in 0..repeats {
+                for (_, d, _, _, times) in doms.iter_mut() {
+                    let b: Vec<f64> = (0..6 * d.markers().len()).map(|i| (i as f64 * 0.11).sin()).collect();
+                    let t = Instant::now();
+                    d.solve_stokes(&f, &mut u, None).unwrap();
+                    d.solve_helmholtz(&g, kappa, &b, &mut phi).unwrap();
+                    times.push(t.elapsed().as_secs_f64());
+                }
+            }
+            for (set, d, st, hm, times) in &doms {
+                let ts: Vec<String> = times.iter().map(|t| format!("{t:e}")).collect();
+                println!(
+                    "{{\"n\": {n}, \"markers\": \"{}\", \"nb\": {}, \"bytes\": {}, \"form_stokes_s\": {:e}, \"form_helmholtz_s\": {:e}, \"cond_stokes\": {:e}, \"cond_helmholtz\": {:e}, \"solve_s\": [{}]}}",
+                    set.name(), d.markers().len(), st.bytes + hm.bytes, st.seconds, hm.seconds, st.condition, hm.condition, ts.join(", ")
+                );
+            }
+        }
+        _ => panic!("usage: sphere_timing formation N LENGTH SPACING_H MARKERS | solve DIM | sets N LENGTH REPEATS"),
     }
 }
