@@ -247,3 +247,35 @@ def test_isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exteri
     sim.stepper.run(1)
     assert np.abs(sim.stepper.velocity()).max() < 1e-13
     sim.close()
+
+
+def _both_cases(n, length, markers):
+    """Interior errors of the rotating flow and the Helmholtz problem (default spacing and
+    inset) and the domain's info, for one marker set."""
+    grid = PeriodicGrid(n, length)
+    dom = SphereDomain(grid, markers=markers)
+    f, exact, inside = cases.rotating_flow(grid)
+    u, _q = dom.solve_stokes(f)
+    g, b, hexact, hinside = cases.helmholtz(grid, KAPPA, dom.markers)
+    phi = dom.solve_helmholtz(g, KAPPA, b)
+    info = dom.info
+    assert info["markers"] == markers
+    return cases.relative_error(u, exact, inside), cases.relative_error(phi, hexact, hinside), info
+
+
+def test_symmetric_markers_are_no_less_accurate_than_the_fibonacci_lattice():
+    # benchmarks/results/symmetric_markers_accuracy.md, n = 32 (box 2.8), default spacing and
+    # inset: the Fibonacci lattice (541 markers) gives 0.365% (Stokes) and 0.739% (Helmholtz),
+    # the symmetric set (544) 0.337% and 0.737%
+    es, hs, info = _both_cases(32, 2.8, "symmetric")
+    assert es <= 0.00365 and hs <= 0.00739, (es, hs)
+    # the Fibonacci lattice's marker density, rounded to a multiple of 8; the 8 blocks of N/8
+    # hold (3N)²/8 doubles
+    assert info["nb"] == 544
+    for f in (info["stokes"], info["helmholtz"][KAPPA]):
+        assert f["bytes"] == f["dim"] ** 2
+
+
+def test_marker_set_names_are_checked():
+    with pytest.raises(ValueError, match='markers = "hexagonal" is not allowed: "symmetric" or "fibonacci"'):
+        SphereDomain(PeriodicGrid(24, BOX), markers="hexagonal")
