@@ -94,7 +94,7 @@ impl BlockFactor {
     /// Rebuild from 8 stored blocks of equal size (from the cache).
     pub(crate) fn from_blocks(blocks: Vec<SpdFactor>, components: usize, shift: f64, condition: f64) -> Result<Self, SphereError> {
         let dim = blocks.first().map_or(0, |b| b.dim());
-        if blocks.len() != GROUP || dim == 0 || dim % components != 0 || blocks.iter().any(|b| b.dim() != dim) {
+        if blocks.len() != GROUP || dim == 0 || !dim.is_multiple_of(components) || blocks.iter().any(|b| b.dim() != dim) {
             let dims: Vec<usize> = blocks.iter().map(|b| b.dim()).collect();
             return Err(SphereError::Invalid { name: "blocks", value: format!("{dims:?}"), allowed: format!("{GROUP} blocks of one size, a multiple of {components}") });
         }

@@ -24,12 +24,15 @@ pub struct Markers {
     pub octant: Option<usize>,
 }
 
-/// Which marker set a sphere uses (the scene option `domain.markers`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which marker set a sphere uses (the scene option `domain.markers`). The default stays the
+/// Fibonacci lattice: the symmetric set is as accurate in the interior but has 1.4-2.3 times the
+/// slip between markers at the default spacing (docs/sphere.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum MarkerSet {
     /// Invariant under the three axis reflections: the mobility matrices split into 8 blocks.
     Symmetric,
     /// The Fibonacci lattice: dense mobility matrices.
+    #[default]
     Fibonacci,
 }
 
@@ -80,11 +83,6 @@ impl MarkerSet {
     }
 }
 
-impl Default for MarkerSet {
-    fn default() -> Self {
-        MarkerSet::Fibonacci
-    }
-}
 
 impl Markers {
     /// The Fibonacci lattice with `count` points.
