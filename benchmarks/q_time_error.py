@@ -84,11 +84,11 @@ def run(dt: float, horizons) -> dict:
         wall += time.perf_counter() - t0
         q = np.array(st.q())
         out["projections"] += int(st.diagnostics().get("closure_projections", 0))
-        step, now, carried = st.step, st.time, np.array(st.carried())
+        step, now, carried = st.step, st.time, st.carried()
         st.run(1)  # probe: the velocity made from Q(T)
         u = np.linalg.norm(face_to_centre(np.array(st.velocity())), axis=0)[inside]
         st.diagnostics()  # drop the probe's projection count
-        st.set_state(step, now, q, carried=carried if carried.size else None)
+        st.set_state(step, now, q, carried=carried)
         out["states"][t] = {"q": q[:, inside], "s": float(suspension_order(q, "sym6", 0)[inside].mean()),
                             "umax": float(u.max()), "wall": wall, "steps": m}
     sim.writer.close()

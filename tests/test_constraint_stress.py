@@ -111,8 +111,9 @@ def test_flow_that_does_not_converge_is_a_numerical_error_naming_the_step(tmp_pa
     q[0], q[3], q[5] = 0.475, 0.475, 0.05
     q[1] = 0.425 + 0.01 * np.cos(x)[:, None, None]
     sim.stepper.set_state(0, 0.0, q)
-    with pytest.raises(NumericalError, match="did not converge at step 1"):
+    with pytest.raises(NumericalError, match="did not converge at step 1") as err:
         sim.stepper.run(3)
+    assert (err.value.step, err.value.time, err.value.field) == (1, None, "u")
     sim.close()
 
 

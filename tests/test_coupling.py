@@ -112,7 +112,7 @@ def test_one_step_moves_a_passive_fiber_by_its_immersed_boundary_mobility_times_
     pieces: ``fiber.forces``, face spreading, the periodic Stokes solve and interpolation."""
     from activefiber import fiber as fib
     from activefiber.grid import PeriodicGrid
-    from activefiber.ib import Spreader, hydrodynamic_radius
+    from activefiber.ib import Spreader
 
     n, length, dt = 16, 2.0, 0.01
     grid = PeriodicGrid(n, length)
@@ -121,7 +121,7 @@ def test_one_step_moves_a_passive_fiber_by_its_immersed_boundary_mobility_times_
     x0 = np.ascontiguousarray(np.stack([0.35 * np.cos(s / 0.35), 0.35 * np.sin(s / 0.35), 0.2 * s], axis=1) * 1.03)
     params = fib.FiberParams(E=1e-2, K=1.0, beta=0.0, ds=ds)
     scene = engine_scene(n, length, dt, fiber=dict(E=params.E, K=params.K, ds_over_h=0.5))
-    st = _engine.Stepper(scene, None, x0, r_h=hydrodynamic_radius("bkp6", grid))
+    st = _engine.Stepper(scene, None, x0)
     st.run(1)
     force = fib.forces(x0, params)
     faces = Spreader(grid, "faces", "bkp6", x0)

@@ -92,12 +92,7 @@ def passive_pair(tmp_path, separation, which):
     a = np.stack([radius * np.cos(theta) - radius, radius * np.sin(theta), np.zeros(m + 1)], axis=1)
     b = a + [separation, 0.0, 0.0]
     x, offsets = (np.vstack([a, b]), [0, m + 1, 2 * m + 2]) if which == "both" else (a, None)
-    from activefiber.grid import PeriodicGrid
-    from activefiber.ib import hydrodynamic_radius
-
-    r_h = hydrodynamic_radius("bkp6", PeriodicGrid(n, length))
-    st = _engine.Stepper(s, None, np.ascontiguousarray(x), None, None, r_h=r_h,
-                         fiber_offsets=offsets)
+    st = _engine.Stepper(s, None, np.ascontiguousarray(x), None, None, fiber_offsets=offsets)
     st.run(30)
     out = st.fiber()[: m + 1]
     return out, np.abs(out - a).max()

@@ -162,7 +162,6 @@ API_MORE = textwrap.dedent(r'''
         lambda: SphereDomain(PeriodicGrid(16, 4.0), 1.0, 1.75, inset=rng.choice(BAD), tikhonov=rng.choice(BAD)),
         lambda: ib.kernel(rng.choice(["bkp6", "peskin4", "", "gauss", 3])),
         lambda: ib.point_force_velocity(grid, arrays(), arrays(), arrays()),
-        lambda: ib.hasimoto_radius(rng.choice(BAD), rng.choice(BAD)),
         lambda: ib.hydrodynamic_radius(rng.choice(["bkp6", "nope"])),
         lambda: fiber.sym6(arrays()),
         lambda: fiber.ghost_points(arrays()),

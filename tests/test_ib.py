@@ -192,8 +192,11 @@ def test_hydrodynamic_radius_matches_published_mac_value(name, published):
     assert abs(a / published - 1) < 5e-3, a
 
 
-def test_hasimoto_inversion_recovers_radius():
-    a, ell = 1.3, 20.0
-    x = a / ell
-    mobility = (1 - ib.HASIMOTO[0] * x + ib.HASIMOTO[1] * x**3) / (6 * np.pi * a)
-    assert abs(ib.hasimoto_radius(mobility, ell) - a) < 1e-12
+def test_hydrodynamic_radius_in_grid_spacings_does_not_depend_on_the_grid():
+    # every scene uses the value measured on 32 cells with h = 1; the paper's grid (64 cells,
+    # h = 2.4/64) measures the same radius in grid spacings to the box independence of the
+    # Hasimoto correction (2e-4)
+    g = PeriodicGrid(64, 2.4)
+    assert ib.hydrodynamic_radius("bkp6", g) / g.h == pytest.approx(ib.hydrodynamic_radius("bkp6"), rel=2e-4)
+    with pytest.raises(ValueError, match="n = 4 is not allowed"):
+        ib.hydrodynamic_radius("bkp6", PeriodicGrid(4, 1.0))

@@ -60,6 +60,13 @@ def chunk_ends_by_row(ds):
     return ends
 
 
+def datasets_below(group):
+    """Every dataset below ``group`` (a checkpoint slot keeps the carried pieces in a subgroup)."""
+    found = []
+    group.visititems(lambda _, obj: found.append(obj) if isinstance(obj, h5py.Dataset) else None)
+    return found
+
+
 def data_end(ds):
     """Where a dataset's data ends in the file (0 for none stored outside its header)."""
     if ds.chunks is None:
@@ -79,7 +86,7 @@ def expected(original, cut):
         meta = f["checkpoint/meta"][...]
         surviving = [int(meta[s, 1]) for s in range(2)
                      if meta[s, 0] == 1 and meta[s, 2] <= intact and data_end(f["checkpoint/meta"]) <= cut
-                     and all(data_end(ds) <= cut for ds in f[f"checkpoint/slot{s}"].values())]
+                     and all(data_end(ds) <= cut for ds in datasets_below(f[f"checkpoint/slot{s}"]))]
         headers = []
         f.visititems(lambda name, obj: headers.append(h5py.h5o.get_info(obj.id).addr))
         headers_past_cut = max(headers) >= cut
@@ -138,7 +145,7 @@ def test_the_cuts_cover_recovery_with_and_without_checkpoint_and_lost_metadata(o
     size = original.stat().st_size
     cases = {f: expected(original, int(f * size)) for f in FRACTIONS}
     assert cases[0.999][2] is not None  # a checkpoint survives: the resume test below uses it
-    assert cases[0.95][1] > 0 and cases[0.95][2] is None  # frames survive, no checkpoint
+    assert cases[0.8][1] > 0 and cases[0.8][2] is None  # frames survive, no checkpoint
     assert cases[0.05][1] == 0 and cases[0.05][3]  # metadata past the cut
 
 

@@ -7,12 +7,14 @@ import subprocess
 import sys
 import time
 
+import h5py
 import numpy as np
 import pytest
 
 import activefiber
 from activefiber import NumericalError, Scene, Simulation, open_run
 from engine_scenes import engine_scene
+from activefiber.output import carried_flat
 from activefiber.scene import builtin_names
 
 SPHERE_TINY = {"n": 16, "length": 4.0}
@@ -163,6 +165,33 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, name, sections):
         np.testing.assert_array_equal(qa, qb)
 
 
+def test_a_checkpoint_of_the_flat_carried_layout_resumes_bitwise(tmp_path):
+    # files written before the carried pieces were named hold them one after the other in one
+    # flat dataset; a resume cuts it by the scene's own sizes
+    def scene(path):
+        s = tiny("periodic-suspension", tmp_path, steps=8, time={"adaptive": True, "adaptive_levels": 2})
+        d = s.to_dict()
+        d["output"].update(path=str(path), checkpoint_every=4, fields="midplane")
+        return Scene.from_dict(d)
+
+    full = Simulation(scene(tmp_path / "full.h5")).run()
+    half = tmp_path / "half.h5"
+    Simulation(scene(half)).run(until=5)
+    with h5py.File(half, "r+") as f:
+        for slot in ("slot0", "slot1"):
+            g = f[f"checkpoint/{slot}"]
+            pieces = {name: g["carried"][name][...] for name in g["carried"]}
+            assert pieces["active_force_spectra"].size and pieces["adaptive_step"].size == 2
+            del g["carried"]
+            g.create_dataset("carried", data=carried_flat(pieces), maxshape=(None,), chunks=True)
+    Simulation(scene(half), resume=True).run()
+    with open_run(full) as a, open_run(half) as b:
+        np.testing.assert_array_equal(a.steps, b.steps)
+        np.testing.assert_array_equal(a.field("Q_mid")[-1], b.field("Q_mid")[-1])
+    with h5py.File(half, "r") as f:  # the resumed run keeps writing the file's own layout
+        assert isinstance(f["checkpoint/slot0/carried"], h5py.Dataset)
+
+
 def wait_for_frames(path, count, timeout=120.0):
     """Poll a run file being written by another process until it holds ``count`` frames."""
     deadline = time.time() + timeout
@@ -215,23 +244,35 @@ def test_thread_count_out_of_range_is_a_usage_error_without_traceback(tmp_path, 
 def test_existing_output_is_refused_without_overwrite(tmp_path):
     out = tmp_path / "x.h5"
     out.write_bytes(b"keep me")
-    s = tiny("periodic-suspension", tmp_path)
-    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", "periodic-suspension", "-o", str(out)],
+    toml = tmp_path / "s.toml"
+    toml.write_text(tiny("periodic-suspension", tmp_path).to_toml())
+    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out)],
                         capture_output=True, text=True)
-    assert rc.returncode == 2 and "--overwrite" in rc.stderr
+    assert rc.returncode == 2 and "--overwrite" in rc.stderr and str(out) in rc.stderr
     assert out.read_bytes() == b"keep me"
-    assert s.domain.n == 16
+    # the same scene with --overwrite runs and replaces the file
+    rc = subprocess.run([sys.executable, "-m", "activefiber", "run", str(toml), "-o", str(out), "--overwrite", "-q"],
+                        capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    with open_run(out) as run:
+        assert run.frames >= 2
 
 
 def test_blow_up_stops_with_step_and_field_and_keeps_frames(tmp_path):
     # far beyond the fiber's explicit stability limit: the fiber explodes
-    scene = tiny("passive-relaxation", tmp_path, steps=400,
+    # (without the stretch guard, which would stop it first, after a frame)
+    scene = tiny("passive-relaxation", tmp_path, steps=400, fiber={"max_stretch": 0.0},
                  time={"dt": 50.0, "allow_unstable_dt": True}, output={"every": 1})
     sim = Simulation(scene, cache_dir=tmp_path / "cache")
-    with pytest.raises(NumericalError, match="step .*fiber|fiber.*step"):
+    with pytest.raises(NumericalError, match="step .*fiber|fiber.*step") as err:
         sim.run()
+    # the engine's location reaches Python as attributes, not only in the message
+    e = err.value
+    assert e.field == "fiber" and isinstance(e.step, int) and e.step >= 1
+    assert e.time == pytest.approx(e.step * 50.0)
     with open_run(sim.path) as run:
         assert run.frames >= 1 and np.all(np.isfinite(run.fiber))
+        assert run.steps[-1] < e.step
 
 
 def test_version_and_scene_are_stored(tmp_path):

@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .output import (DamagedRunError, OutputExistsError, RunFormatError, RunWriter, _end_of_file_address,
+from .output import (DamagedRunError, OutputExistsError, RunFormatError, RunWriter, read_state, _end_of_file_address,
                      check_format, prepare_path, series_names, time_name)
 
 #: What h5py raises when HDF5 meets a block it cannot read (a failed checksum, a missing object).
@@ -164,6 +164,13 @@ def _static_data_outside(f: h5py.File, size: int) -> str | None:
     return next((name for name in static if not all_inside(f[name], size)), None)
 
 
+def _datasets(group: h5py.Group) -> list:
+    """Every dataset below ``group`` (a checkpoint slot holds the carried pieces in a subgroup)."""
+    found = []
+    group.visititems(lambda _, obj: found.append(obj) if isinstance(obj, h5py.Dataset) else None)
+    return found
+
+
 def _surviving_checkpoints(f: h5py.File, size: int, intact: int) -> list:
     """Valid checkpoint slots whose frames all survive and whose every byte lies inside the file."""
     out = []
@@ -177,7 +184,7 @@ def _surviving_checkpoints(f: h5py.File, size: int, intact: int) -> list:
             group = f[f"checkpoint/slot{slot}"]
             if valid != 1 or frames > intact:
                 continue
-            if all(all_inside(group[name], size) for name in group):
+            if all(all_inside(ds, size) for ds in _datasets(group)):
                 out.append({"slot": slot, "step": int(step), "frames": int(frames), "time": float(time)})
     except _UNREADABLE:
         return []
@@ -243,6 +250,7 @@ def layout_of(f: h5py.File) -> dict:
         "diagnostics": group("diagnostics"),
         "timings": group("timings"),
         "state": {k: (slot[k].shape, slot[k].dtype.str) for k in slot if k != "carried"},
+        "carried": "flat" if isinstance(slot.get("carried"), h5py.Dataset) else "named",
         "geometry": {k: v[...] for k, v in f["geometry"].items()} if "geometry" in f else {},
         "coords": {name: _strings_or_values(f[name]) for name in scales},
         "dims": {n: tuple(f[n].dims[a].keys()[0] for a in range(1, f[n].ndim)) for n in names
@@ -265,7 +273,7 @@ def _copy(src: h5py.File, out: Path, survived: Survey) -> None:
                 writer.write_frame(int(steps[i]), float(times[i]), {n: src[n][i] for n in series})
             if ck is not None:
                 g = src[f"checkpoint/slot{ck['slot']}"]
-                writer.write_checkpoint(ck["step"], ck["time"], {k: g[k][...] for k in g})
+                writer.write_checkpoint(ck["step"], ck["time"], read_state(g))
         frames_written = writer.times
     finally:
         writer.close()

@@ -24,11 +24,6 @@ from ._arrays import real_input
 DEFAULT_KERNEL = "bkp6"
 KINDS = ("center", "face_x", "face_y", "face_z", "faces")
 
-#: Periodic (Hasimoto) correction of the self-mobility of a sphere of radius a in a cubic box of
-#: side ℓ: ``μ = (1 - HASIMOTO[0] a/ℓ + HASIMOTO[1] (a/ℓ)³) / (6π a)`` (viscosity 1).
-HASIMOTO = (2.837297, 4.18879)
-
-
 def kernel_names() -> list[str]:
     """Names of the registered kernels, the default first."""
     return list(_engine.kernel_names())
@@ -141,52 +136,28 @@ def point_force_velocity(grid, source, direction, targets, kernel: str = DEFAULT
     return Spreader(grid, "faces", kernel, targets).interpolate(u)
 
 
-#: Sub-cell positions (in cells, from a cell corner) and force directions averaged by
-#: :func:`hydrodynamic_radius`.
-RADIUS_SAMPLES = (
-    ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)),
-    ((0.5, 0.5, 0.5), (0.0, 1.0, 0.0)),
-    ((0.25, 0.1, 0.4), (0.0, 0.0, 1.0)),
-    ((0.37, 0.73, 0.11), (1.0, 1.0, 1.0)),
-)
-
-
-def hasimoto_radius(mobility: float, length: float) -> float:
-    """Solve ``mobility = (1 - 2.837297 a/ℓ + 4.18879 (a/ℓ)³)/(6π a)`` for the smallest a > 0."""
-    c1, c3 = HASIMOTO
-    # In x = a/ℓ:  -c3 x³ + (6π μ ℓ + c1) x - 1 = 0.
-    roots = np.roots([-c3, 0.0, 6 * np.pi * mobility * length + c1, -1.0])
-    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real > 0)].real
-    return float(real.min() * length)
-
-
 def hydrodynamic_radius(kernel: str = DEFAULT_KERNEL, grid=None) -> float:
     """Hydrodynamic radius of one regularized point force, measured with the code's own solver.
 
-    For each of the four (sub-cell position, force direction) pairs of ``RADIUS_SAMPLES`` a unit
-    force is spread onto the faces, ``grid.solve_stokes`` is applied and the velocity is
-    interpolated back; the self-mobility ``F·U`` is averaged over the four and the periodic
-    (Hasimoto) correction is inverted for ``a`` (:func:`hasimoto_radius`).
+    The engine spreads a unit force onto the faces, applies the periodic Stokes solve and
+    interpolates the velocity back, at 8 sub-cell positions and along 3 directions each; the mean
+    self-mobility ``F·U`` is inverted for ``a`` through Hasimoto's periodic correction
+    (``docs/ib.md``). The result in grid spacings does not depend on the box to 2e-4; every
+    scene uses the value measured on 32 cells, for its fiber length and its tangent field.
 
     Parameters
     ----------
     kernel : str
         Kernel name.
     grid : activefiber.grid.PeriodicGrid, optional
-        Default ``PeriodicGrid(32, 32.0)`` (h = 1).
+        Measure on this grid's number of cells and return the radius in its length units;
+        default 32 cells with h = 1.
 
     Returns
     -------
     float
         The radius in the grid's length units (divide by ``grid.h`` for cells).
     """
-    from .grid import PeriodicGrid
-
-    grid = PeriodicGrid(32, 32.0) if grid is None else grid
-    mobilities = []
-    for offset, direction in RADIUS_SAMPLES:
-        x = (np.asarray(offset) + 0.5 * grid.n) * grid.h - 0.5 * grid.length
-        d = np.asarray(direction) / np.linalg.norm(direction)
-        u = point_force_velocity(grid, x, d, x.reshape(1, 3), kernel)
-        mobilities.append(float(u[0] @ d))
-    return hasimoto_radius(float(np.mean(mobilities)), grid.length)
+    if grid is None:
+        return _engine.hydrodynamic_radius(kernel)
+    return _engine.hydrodynamic_radius(kernel, grid.n) * grid.h

@@ -34,6 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ._engine import CARRIED_STATE
 from .tensors import SYM_NAMES
 
 FORMAT = "activefiber-run"
@@ -204,6 +205,47 @@ def _open_for_append(path: Path) -> h5py.File:
         return h5py.File(path, "r+", libver="latest")
 
 
+def read_state(slot: h5py.Group) -> dict:
+    """A checkpoint slot's exact state: its arrays by name, and ``"carried"`` as a dict of the
+    engine's named pieces holding values (a flat array in a file written before they were
+    named; see :func:`split_carried`)."""
+    state = {}
+    for name, obj in slot.items():
+        if isinstance(obj, h5py.Group):
+            state[name] = {piece: ds[...] for piece, ds in obj.items() if ds.shape[0]}
+        else:
+            state[name] = obj[...]
+    return state
+
+
+def carried_flat(carried: dict) -> np.ndarray:
+    """The named pieces one after the other in the engine's order (``CARRIED_STATE``): the
+    layout of the single ``carried`` dataset of earlier files."""
+    parts = [np.ravel(carried[name]) for name in CARRIED_STATE if name in carried]
+    return np.concatenate(parts) if parts else np.empty(0)
+
+
+def split_carried(flat: np.ndarray, like: dict) -> dict:
+    """The pieces of a flat ``carried`` array (:func:`carried_flat` of the same scene), cut to
+    the sizes of ``like`` (the stepper's own ``carried()``)."""
+    sizes = [(name, like[name].size) for name in CARRIED_STATE if name in like]
+    if flat.size != sum(n for _, n in sizes):
+        raise RunFormatError(f"the checkpoint's carried state holds {flat.size} values; this scene carries "
+                             f"{sum(n for _, n in sizes)} ({', '.join(f'{k}: {n}' for k, n in sizes) or 'nothing'})")
+    pieces, start = {}, 0
+    for name, n in sizes:
+        pieces[name] = flat[start:start + n]
+        start += n
+    return pieces
+
+
+def _write_resizable(ds: h5py.Dataset, value) -> None:
+    """Write ``value`` over ``ds``, resizing a chunked dataset to its shape first."""
+    if ds.maxshape[0] is None and ds.shape != np.shape(value):
+        ds.resize(np.shape(value))
+    ds[...] = value
+
+
 class RunWriter:
     """Appends frames and checkpoints to a run file.
 
@@ -283,9 +325,14 @@ class RunWriter:
                 # checkpoint) lies past the end of file a concurrent reader has cached, and
                 # opening the dataset then fails with "invalid dataset size"
                 g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype))
-            # the engine's carried state (its size is the engine's business): chunked and
-            # resizable, which SWMR mode allows to grow
-            g.create_dataset("carried", shape=(0,), maxshape=(None,), chunks=(1 << 16,), dtype="f8")
+            # the engine's carried state, one dataset per named piece (its size is the engine's
+            # business): chunked and resizable, which SWMR mode allows to grow
+            if lay.get("carried") == "flat":  # a recovered copy of a file from before the names
+                g.create_dataset("carried", shape=(0,), maxshape=(None,), chunks=(1 << 13,), dtype="f8")
+                continue
+            carried = g.create_group("carried")
+            for name in CARRIED_STATE:
+                carried.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(1 << 13,), dtype="f8")
         ck.create_dataset("meta", data=np.zeros((2, 4)))
         f.flush()
 
@@ -355,7 +402,7 @@ class RunWriter:
         slot = max(valid, key=lambda i: meta[i, 1])
         g = self.f[f"checkpoint/slot{slot}"]
         return {"step": int(meta[slot, 1]), "frames": int(meta[slot, 2]), "time": float(meta[slot, 3]),
-                "state": {k: g[k][...] for k in g}}
+                "state": read_state(g)}
 
     def write_checkpoint(self, step: int, time: float, state: dict) -> None:
         """Write the exact state into the older slot; the slot is marked invalid while it is written."""
@@ -369,9 +416,13 @@ class RunWriter:
         for name, value in state.items():
             if name not in g:  # "carried" in a file written before it existed
                 continue
-            if g[name].maxshape[0] is None and g[name].shape != np.shape(value):
-                g[name].resize(np.shape(value))
-            g[name][...] = value
+            if name == "carried" and isinstance(g[name], h5py.Group):
+                for piece, ds in g[name].items():
+                    _write_resizable(ds, value.get(piece, np.empty(0)))
+                continue
+            if name == "carried" and isinstance(value, dict):  # a file from before the names
+                value = carried_flat(value)
+            _write_resizable(g[name], value)
         self.f.flush()
         meta[slot] = (1, step, self.frames, time)
         self.f.flush()

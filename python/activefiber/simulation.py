@@ -19,20 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, analysis
-from .errors import NumericalError
-from .output import NoCheckpointError, RunWriter, prepare_path
+from . import __version__, _engine, analysis
+from .errors import ActiveFiberError, NumericalError
+from .output import NoCheckpointError, RunWriter, prepare_path, split_carried
 from .scene import Scene
 from .tensors import DIAGONAL, SYM_NAMES
 
-DIAGNOSTICS_FIBER = ("fiber_energy", "fiber_bending", "fiber_stretching", "fiber_alignment",
-                     "stretch_max", "stretch_mean", "stretch_min")
-DIAGNOSTICS_ALWAYS = ("max_u", "closure_projections", "seconds_per_step")
-DIAGNOSTICS_SUSPENSION = ("order_mean", "order_max")
-#: with ``time.adaptive``: the next substep's dt, the smallest accepted dt since the last frame,
-#: and the substeps accepted, rejected, and accepted at the smallest step over a tolerance
-#: since the last frame
-DIAGNOSTICS_ADAPTIVE = ("dt", "dt_min", "substeps", "rejected_steps", "forced_steps")
+#: The engine's per-frame diagnostics by group (``_engine.DIAGNOSTICS``: ``always``, ``fiber``,
+#: ``suspension``, ``constraint`` with σ_b ≠ 0, ``adaptive`` with ``time.adaptive``), and the
+#: driver's own wall time per step.
+DIAGNOSTIC_GROUPS = {group: tuple(names) for group, names in _engine.DIAGNOSTICS.items()}
+DIAGNOSTICS_WALL = ("seconds_per_step",)
 PHASES = ("transforms", "closure", "spreading", "constrained", "fiber", "pointwise")
 
 
@@ -223,7 +220,6 @@ class Simulation:
         self.stepper = None
         self.writer = None
         self.last_diagnostics: dict = {}
-        self.r_h = None
         self._last_wall = None
 
     # ---- building ---------------------------------------------------------------------------
@@ -238,9 +234,6 @@ class Simulation:
         radius = s.walk_radius()
         if s.fiber.enabled:
             from . import fiber as fib
-            from .ib import hydrodynamic_radius
-
-            self.r_h = hydrodynamic_radius(d.kernel, grid)
             ds = s.fiber.ds_over_h * d.h
             params = fib.FiberParams(E=s.fiber.E, K=s.fiber.K, beta=s.suspension.beta, ds=ds)
             segments = [n - 1 for n in s.fiber_point_counts()]
@@ -265,10 +258,11 @@ class Simulation:
             fields = {"u": (3, n, n, n)} | ({"Q": (6, n, n, n)} if q0 is not None else {})
         elif kind == "midplane":
             fields = {"u_mid": (3, n, n)} | ({"Q_mid": (6, n, n)} if q0 is not None else {})
-        diags = list(DIAGNOSTICS_ALWAYS) + (list(DIAGNOSTICS_FIBER) if fiber is not None else []) \
-            + (list(DIAGNOSTICS_SUSPENSION) if q0 is not None else []) \
-            + (["flow_iterations"] if q0 is not None and self.scene.suspension.sigma_b != 0 else []) \
-            + (list(DIAGNOSTICS_ADAPTIVE) if self.scene.time.adaptive else [])
+        groups = {"always": True, "fiber": fiber is not None, "suspension": q0 is not None,
+                  "constraint": q0 is not None and self.scene.suspension.sigma_b != 0,
+                  "adaptive": self.scene.time.adaptive}
+        diags = [name for group, names in DIAGNOSTIC_GROUPS.items() if groups[group] for name in names] \
+            + list(DIAGNOSTICS_WALL)
         state = {}
         if q0 is not None:
             state["q"] = (q0.shape, "f8")
@@ -319,7 +313,7 @@ class Simulation:
             self.writer = RunWriter(self.path, layout, self.scene.to_toml(), __version__)
         closure = engine_closure() if q0 is not None else None
         try:
-            self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure, r_h=self.r_h,
+            self.stepper = _engine.Stepper(self.scene, q0, fiber, tracers, closure,
                                            cache_dir=str(self.cache_dir) if self.cache_dir else None,
                                            fiber_offsets=None if fiber is None else list(map(int, self.fiber_offsets)))
             for operator, info in self.stepper.info.items():
@@ -329,8 +323,9 @@ class Simulation:
                 ck = self.writer.checkpoint
                 st = ck["state"]
                 carried = st.get("carried")
-                self.stepper.set_state(ck["step"], ck["time"], st.get("q"), st.get("fiber"), st.get("tracers"),
-                                       carried if carried is not None and carried.size else None)
+                if isinstance(carried, np.ndarray):  # a checkpoint from before the pieces were named
+                    carried = split_carried(carried, self.stepper.carried()) if carried.size else None
+                self.stepper.set_state(ck["step"], ck["time"], st.get("q"), st.get("fiber"), st.get("tracers"), carried)
         except BaseException:
             self.writer.close()
             raise
@@ -363,12 +358,13 @@ class Simulation:
     def write_frame(self):
         st = self.stepper
         data = {}
-        fiber, tracers, q = st.fiber(), st.tracers(), st.q()
+        fiber, tracers = st.fiber(), st.tracers()
+        kind = self.scene.output.fields
+        q = st.q() if kind != "none" else None
         if fiber is not None:
             data["fiber/X"] = fiber
         if tracers is not None:
             data["tracers/X"] = tracers
-        kind = self.scene.output.fields
         if kind != "none":
             u = st.velocity()
             if kind == "full":
@@ -385,13 +381,13 @@ class Simulation:
         steps = self.step - getattr(self, "_last_step", self.step)
         diag["seconds_per_step"] = (now - self._last_wall) / steps if self._last_wall and steps else math.nan
         self._last_wall, self._last_step = now, self.step
-        if q is not None:
-            s = analysis.suspension_order(q, "sym6", 0)
-            s = s[self.inside] if self.inside is not None else s
-            diag["order_mean"], diag["order_max"] = float(s.mean()), float(s.max())
         self.last_diagnostics = diag
-        for name in self.writer.layout["diagnostics"]:
-            data[f"diagnostics/{name}"] = float(diag.get(name, math.nan))
+        names = self.writer.layout["diagnostics"]
+        if set(diag) != set(names):  # a renamed or missing name must not be written as NaN
+            raise ActiveFiberError(f"internal error: the engine reports the diagnostics {sorted(diag)}, the run "
+                                   f"file holds {sorted(names)} (please report)")
+        for name in names:
+            data[f"diagnostics/{name}"] = float(diag[name])
         for name in PHASES:
             data[f"timings/{name}"] = float(timings.get(name, 0.0))
         self.writer.write_frame(self.step, self.time, data)

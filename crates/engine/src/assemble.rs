@@ -13,7 +13,7 @@ use crate::{AdaptiveConfig, Closure, EngineError, Stepper, Suspension, Suspensio
 use activefiber_fiber::{Chains, FiberParams, FiberScheme};
 use activefiber_grid::{Grid, HelmholtzSolver, StokesSolver};
 use activefiber_ib::Kernel;
-use activefiber_sphere::{factor_key, mobility_factor, scene_markers, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, FactorCache, FactorInfo, Markers, Operator};
+use activefiber_sphere::{DomainOptions, FactorInfo, SphereDomain};
 
 /// Where the fluid lives.
 pub enum DomainConfig {
@@ -35,13 +35,13 @@ pub struct SuspensionConfig {
 
 /// The elastic fibers: parameters (`beta` is taken from the suspension), initial points
 /// (`3 N`), where each fiber starts (`None`: one fiber), how the tangents enter the
-/// suspension, and the fibers' hydrodynamic radius.
+/// suspension, and the time scheme. Their hydrodynamic radius is the kernel's
+/// ([`crate::hydrodynamic_radius`]), the one the scene's fiber length was computed with.
 pub struct FiberConfig {
     pub params: FiberParams,
     pub points: Vec<f64>,
     pub chains: Option<Chains>,
     pub tangent_field: TangentField,
-    pub r_h: f64,
     pub scheme: FiberScheme,
 }
 
@@ -90,20 +90,22 @@ impl StepConfig {
             return Err(EngineError::Conflict("an imposed tangent field replaces the fiber's: a scene has one or the other"));
         }
         let mut factors = Vec::new();
-        let sphere = match &domain {
+        let sphere = match domain {
             DomainConfig::Periodic => None,
             DomainConfig::Sphere { options, nu } => {
-                let markers = scene_markers(&grid, kernel, options)?;
-                let cache = options.cache_dir.as_ref().map(FactorCache::new);
-                Some(SphereParts { options, nu: *nu, markers, cache })
+                let sphere = SphereDomain::new(grid, kernel, options)?;
+                // every factor the scene will hold, checked together before the first is formed
+                sphere.check_memory_for(needs_flow, if suspension.is_some() { levels } else { 0 })?;
+                Some((sphere, nu))
             }
         };
         let flow = match (&sphere, needs_flow) {
             (_, false) => None,
             (None, true) => Some(Flow::Periodic(StokesSolver::new(grid))),
-            (Some(sp), true) => {
-                let factor = sp.factor(grid, kernel, Operator::Stokes, "stokes", &mut factors)?;
-                Some(Flow::Sphere(Box::new(ConstrainedStokes::new(grid, kernel, &sp.markers, factor)?)))
+            (Some((sphere, _)), true) => {
+                let (solver, info) = sphere.stokes_solver()?;
+                factors.push(BuiltFactor { operator: "stokes", info });
+                Some(Flow::Sphere(Box::new(solver)))
             }
         };
         let beta = suspension.as_ref().map_or(0.0, |s| s.params.beta);
@@ -116,14 +118,14 @@ impl StepConfig {
                 let kappa = |level: usize| params.d_t * adaptive.map_or(dt, |a| a.dt(dt, level));
                 let solver = match &sphere {
                     None => QSolver::periodic(HelmholtzSolver::new(grid), kappa(0)),
-                    Some(sp) => {
+                    Some((sphere, nu)) => {
                         let mut solvers = Vec::with_capacity(levels);
                         for (level, name) in HELMHOLTZ_LEVELS.iter().enumerate().take(levels) {
-                            let op = Operator::Helmholtz { kappa: kappa(level) };
-                            let factor = sp.factor(grid, kernel, op, name, &mut factors)?;
-                            solvers.push(ConstrainedHelmholtz::new(grid, kernel, &sp.markers, kappa(level), factor)?);
+                            let (solver, info) = sphere.helmholtz_solver(kappa(level))?;
+                            factors.push(BuiltFactor { operator: name, info });
+                            solvers.push(solver);
                         }
-                        let data = SphereData::new(&grid, sp.options.radius, sp.nu, &sp.markers.normals);
+                        let data = SphereData::new(&grid, sphere.options().radius, *nu, &sphere.markers().normals);
                         data.anchor_exterior(&mut q0);
                         QSolver::sphere(solvers, data)
                     }
@@ -137,8 +139,9 @@ impl StepConfig {
         };
         let fiber = match fiber {
             None => None,
-            Some(FiberConfig { mut params, points, chains, tangent_field, r_h, scheme }) => {
+            Some(FiberConfig { mut params, points, chains, tangent_field, scheme }) => {
                 params.beta = beta;
+                let r_h = crate::hydrodynamic_radius(kernel)? * grid.h();
                 let mut fiber = Fiber::new(grid, kernel, params, points, tangent_field, r_h)?;
                 if let Some(chains) = chains {
                     fiber.set_chains(chains)?;
@@ -155,23 +158,5 @@ impl StepConfig {
             stepper.use_adaptive(a)?;
         }
         Ok((stepper, factors))
-    }
-}
-
-/// The sphere's markers and factor cache, shared by its two operators.
-struct SphereParts<'a> {
-    options: &'a DomainOptions,
-    nu: f64,
-    markers: Markers,
-    cache: Option<FactorCache>,
-}
-
-impl SphereParts<'_> {
-    fn factor(&self, grid: Grid, kernel: &'static dyn Kernel, op: Operator, name: &'static str, built: &mut Vec<BuiltFactor>) -> Result<activefiber_sphere::SpdFactor, EngineError> {
-        let tikhonov = self.options.tikhonov;
-        let key = self.cache.as_ref().map(|c| (c, factor_key(&grid, kernel, &self.markers, op, tikhonov)));
-        let (factor, info) = mobility_factor(grid, kernel, &self.markers, op, tikhonov, key)?;
-        built.push(BuiltFactor { operator: name, info });
-        Ok(factor)
     }
 }

@@ -18,6 +18,7 @@ mod lagrangian;
 mod line_mobility;
 mod qrhs;
 mod stepper;
+mod suspension;
 mod timers;
 
 pub use adaptive::{AdaptiveConfig, Controls, GROW_AFTER, GROW_BELOW, MAX_LEVELS};
@@ -27,7 +28,8 @@ pub use domain::{anchoring, Flow, QSolver, SphereData};
 pub use error::EngineError;
 pub use activefiber_fiber::{Chains, FiberScheme};
 pub use lagrangian::{Fiber, Mover, TangentField};
-pub use line_mobility::{line_mobility, local_mobility, PACKING_MARGIN};
+pub use line_mobility::{hasimoto_radius, hydrodynamic_radius, hydrodynamic_radius_on, line_mobility, local_mobility, self_mobilities, HASIMOTO, PACKING_MARGIN};
 pub use qrhs::{q_rhs, SuspensionParams};
-pub use stepper::{AdaptiveReport, Closure, Stepper, Suspension};
+pub use stepper::{AdaptiveReport, Stepper, CARRIED_STATE, DIAGNOSTICS};
+pub use suspension::{Closure, Suspension};
 pub use timers::{Phase, PhaseTimers};

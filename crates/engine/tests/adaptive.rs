@@ -72,15 +72,24 @@ fn a_resumed_adaptive_run_keeps_its_level_and_is_bitwise_the_uninterrupted_one()
     let mut first = build(DT, Some(cfg));
     first.run(3).unwrap();
     let carried = first.carried_state();
-    assert_eq!(carried.len(), 2 * 3 * N * N * (N / 2 + 1) + 2, "the force spectra, then level and calm count");
-    assert_eq!(carried[carried.len() - 2], 1.0, "the half step's level");
+    let names: Vec<&str> = carried.iter().map(|(name, _)| *name).collect();
+    assert_eq!(names, ["active_force_spectra", "adaptive_step"]);
+    assert_eq!(carried[0].1.len(), 2 * 3 * N * N * (N / 2 + 1), "three complex spectra of n·n·(n/2 + 1) modes");
+    assert_eq!(carried[1].1.len(), 2, "level and calm count");
+    assert_eq!(carried[1].1[0], 1.0, "the half step's level");
     let mut resumed = build(DT, Some(cfg));
-    resumed.set_state(3, first.time(), first.q(), first.fiber_points(), first.tracer_points(), Some(&carried)).unwrap();
+    resumed.set_state(3, first.time(), first.q(), first.fiber_points(), first.tracer_points(), Some(&common::pieces(&carried))).unwrap();
     resumed.run(3).unwrap();
     assert_same_state(&full, &resumed, "resumed at step 3");
     // at the saved level, the resumed run rejects nothing (from level 0 it would reject once)
     assert_eq!(resumed.take_adaptive().unwrap().rejected, 0);
-    // a carried state without the controller's two values is refused
+    // a carried state without the controller's piece, or with a piece this scene does not
+    // carry, is refused, and the stepper is left as it was
     let mut bad = build(DT, Some(cfg));
-    assert!(bad.set_state(3, 0.06, None, None, None, Some(&carried[..carried.len() - 2])).is_err());
+    let before = bad.q().unwrap().to_vec();
+    assert!(bad.set_state(3, 0.06, Some(&vec![0.5; before.len()]), None, None, Some(&common::pieces(&carried[..1]))).is_err());
+    let mut extra = common::pieces(&carried);
+    extra.push(("velocity", &before[..3]));
+    assert!(bad.set_state(3, 0.06, None, None, None, Some(&extra)).is_err());
+    assert_eq!((bad.step_index(), bad.q().unwrap()), (0, before.as_slice()));
 }

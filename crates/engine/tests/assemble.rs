@@ -5,19 +5,30 @@ mod common;
 
 use activefiber_engine::{DomainConfig, EngineError, StepConfig, SuspensionConfig};
 use activefiber_grid::Grid;
+use activefiber_sphere::DomainOptions;
 use common::{config, perturbed_q, N};
 
+/// A sphere scene forms the Stokes factor only when something drives a flow: tracers in a
+/// passive suspension get the Q factor alone and stay put; an active suspension adds the
+/// Stokes factor and moves them.
 #[test]
-fn tracers_in_a_passive_suspension_get_no_flow_solver_and_stay_put() {
-    let grid = Grid::new(N, 2.0).unwrap();
-    let x0 = vec![0.1, -0.2, 0.3, 0.5, 0.5, -0.4];
-    let cfg = config(grid, 0.0, false, Some(x0.clone()));
-    assert!(!cfg.needs_flow());
-    let (mut st, factors) = cfg.build().unwrap();
-    assert!(factors.is_empty());
-    st.run(5).unwrap();
-    assert_eq!(st.tracer_points().unwrap(), x0.as_slice());
-    assert!(st.velocity().iter().all(|&v| v == 0.0));
+fn tracers_in_a_passive_sphere_get_no_stokes_factor_and_stay_put() {
+    let grid = Grid::new(16, 4.0).unwrap();
+    let x0 = vec![0.1, -0.2, 0.3, 0.5, 0.3, -0.4];
+    let sphere = || DomainConfig::Sphere { options: DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None }, nu: 0.1 };
+    let mut moved = Vec::new();
+    for sigma_a in [0.0, -1.0] {
+        let cfg = StepConfig { domain: sphere(), ..config(grid, sigma_a, false, Some(x0.clone())) };
+        assert_eq!(cfg.needs_flow(), sigma_a != 0.0);
+        let (mut st, factors) = cfg.build().unwrap();
+        let names: Vec<&str> = factors.iter().map(|f| f.operator).collect();
+        assert_eq!(names, if sigma_a == 0.0 { vec!["helmholtz"] } else { vec!["stokes", "helmholtz"] });
+        st.run(5).unwrap();
+        let shift = st.tracer_points().unwrap().iter().zip(&x0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        moved.push(shift);
+    }
+    assert_eq!(moved[0], 0.0, "a passive suspension moves no tracer");
+    assert!(moved[1] > 1e-9, "the active suspension moves the tracers ({})", moved[1]);
 }
 
 #[test]
@@ -29,9 +40,11 @@ fn a_periodic_run_resumed_with_its_carried_state_is_bitwise_the_uninterrupted_on
         let (mut first, _) = config(grid, -1.0, with_fiber, None).build().unwrap();
         first.run(3).unwrap();
         let (q, x, carried) = (first.q().unwrap().to_vec(), first.fiber_points().map(<[f64]>::to_vec), first.carried_state());
-        assert_eq!(carried.len(), 2 * 3 * N * N * (N / 2 + 1), "three complex spectra of n·n·(n/2 + 1) modes");
+        assert_eq!(carried.len(), 1);
+        assert_eq!(carried[0].0, "active_force_spectra");
+        assert_eq!(carried[0].1.len(), 2 * 3 * N * N * (N / 2 + 1), "three complex spectra of n·n·(n/2 + 1) modes");
         let (mut resumed, _) = config(grid, -1.0, with_fiber, None).build().unwrap();
-        resumed.set_state(3, first.time(), Some(&q), x.as_deref(), None, Some(&carried)).unwrap();
+        resumed.set_state(3, first.time(), Some(&q), x.as_deref(), None, Some(&common::pieces(&carried))).unwrap();
         resumed.run(3).unwrap();
         assert_eq!(resumed.q().unwrap(), full.q().unwrap(), "Q differs after resuming (fiber: {with_fiber})");
         assert_eq!(resumed.fiber_points(), full.fiber_points());
@@ -68,9 +81,9 @@ fn resumes_bitwise_from_the_carried_velocity(cfg: impl Fn() -> StepConfig) {
     let (mut first, _) = cfg().build().unwrap();
     first.run(3).unwrap();
     let carried = first.carried_state();
-    assert_eq!(carried, first.velocity(), "the fixed point's start: the last face velocity");
+    assert_eq!(carried, [("velocity", first.velocity().to_vec())], "the fixed point's start: the last face velocity");
     let (mut resumed, _) = cfg().build().unwrap();
-    resumed.set_state(3, first.time(), first.q(), first.fiber_points(), None, Some(&carried)).unwrap();
+    resumed.set_state(3, first.time(), first.q(), first.fiber_points(), None, Some(&common::pieces(&carried))).unwrap();
     resumed.run(3).unwrap();
     assert_eq!(resumed.q().unwrap(), full.q().unwrap());
     assert_eq!(resumed.fiber_points(), full.fiber_points());

@@ -5,7 +5,7 @@ mod common;
 use activefiber_engine::{anchoring, Flow, QSolver, SphereData, Stepper, Suspension, SuspensionParams};
 use activefiber_grid::{Grid, SYM_COMPONENTS};
 use activefiber_ib::kernel;
-use activefiber_sphere::{mobility_factor, scene_markers, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, Operator};
+use activefiber_sphere::{DomainOptions, SphereDomain};
 use common::IsotropicClosure;
 
 fn apply(q: &[f64; 6], v: [f64; 3]) -> [f64; 3] {
@@ -35,11 +35,11 @@ fn isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exterior_hol
     let grid = Grid::new(16, 4.0).unwrap();
     let k = kernel("bkp6").unwrap();
     let opts = DomainOptions { radius: 1.0, spacing_h: 1.75, inset_h: -0.45, tikhonov: 0.0, cache_dir: None };
-    let markers = scene_markers(&grid, k, &opts).unwrap();
-    let (stokes, _) = mobility_factor(grid, k, &markers, Operator::Stokes, 0.0, None).unwrap();
+    let sphere = SphereDomain::new(grid, k, opts).unwrap();
+    let (stokes, _) = sphere.stokes_solver().unwrap();
     let kappa = 1e-3;
-    let (helm, _) = mobility_factor(grid, k, &markers, Operator::Helmholtz { kappa }, 0.0, None).unwrap();
-    let data = SphereData::new(&grid, 1.0, 0.1, &markers.normals);
+    let (helm, _) = sphere.helmholtz_solver(kappa).unwrap();
+    let data = SphereData::new(&grid, 1.0, 0.1, &sphere.markers().normals);
     let size = grid.size();
     let mut q = data.exterior_q.clone();
     for p in 0..size {
@@ -51,10 +51,10 @@ fn isotropic_suspension_inside_drives_no_flow_whatever_the_anchored_exterior_hol
     }
     let anisotropy = (0..size).filter(|&p| !data.inside[p]).map(|p| (q[p] - 1.0 / 3.0).abs()).fold(0.0, f64::max);
     assert!(anisotropy > 0.1);
-    let solver = QSolver::sphere(vec![ConstrainedHelmholtz::new(grid, k, &markers, kappa, helm).unwrap()], data);
+    let solver = QSolver::sphere(vec![helm], data);
     let params = SuspensionParams { sigma_a: -1.0, d_t: kappa / 0.01, d_r: 1e-3, beta: 0.0, sigma_b: 0.0, zeta: 0.0 };
     let suspension = Suspension::new(&grid, params, Box::new(IsotropicClosure), solver, q).unwrap();
-    let flow = Flow::Sphere(Box::new(ConstrainedStokes::new(grid, k, &markers, stokes).unwrap()));
+    let flow = Flow::Sphere(Box::new(stokes));
     let mut st = Stepper::new(grid, 0.01, Some(suspension), Some(flow), None, None).unwrap();
     st.run(1).unwrap();
     let umax = st.velocity().iter().fold(0.0f64, |a, b| a.max(b.abs()));

@@ -27,7 +27,7 @@
 //! A Fourier mode with true mobility `M_k` and stiffness `h_k` is amplified by
 //! `1 - Δt M_k h_k / (1 + Δt M_loc(k) h_k)`: stable at any `Δt` where `M_k < 2 M_loc(k)`, and
 //! relaxed to its quasi-static balance in one step where `M_loc(k) ≈ M_k`. `a` and `ℓ` are fitted
-//! to the measured line mobility of the kernel (`activefiber_engine`'s `LocalMobility::measure`).
+//! to the measured line mobility of the kernel (`activefiber_engine::local_mobility`, from `line_mobility`).
 
 use crate::{n_points, FiberError, FiberParams};
 

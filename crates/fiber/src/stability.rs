@@ -73,12 +73,26 @@ pub fn time_step_limit(h: f64, k: f64, e: f64, scheme: FiberScheme) -> EulerLimi
 mod tests {
     use super::*;
 
+    /// The limits follow the mobility's scaling, whatever the constants: stretching relaxes at a
+    /// rate K/h², bending at E/h⁴, so halving h quarters the one and divides the other by 16,
+    /// and doubling a modulus halves its limit; an absent modulus sets no limit; the scheme
+    /// binds at the smaller of the two.
     #[test]
-    fn paper_scene_is_limited_by_stretching() {
-        let h = 2.4 / 64.0;
-        let lim = euler_time_step_limit(h, 10.0, 1e-4);
-        assert!((lim.stretching - 50.0 * h * h / 10.0).abs() < 1e-15);
-        assert!((lim.dt() - 0.00703125).abs() < 1e-12);
-        assert!(lim.bending > 50.0 * lim.stretching);
+    fn limits_scale_as_h_squared_over_k_and_h_to_the_fourth_over_e() {
+        for scheme in [FiberScheme::Explicit, FiberScheme::Implicit] {
+            let (h, k, e) = (0.0375, 10.0, 1e-4);
+            let a = time_step_limit(h, k, e, scheme);
+            let finer = time_step_limit(h / 2.0, k, e, scheme);
+            let stiffer = time_step_limit(h, 2.0 * k, 2.0 * e, scheme);
+            assert!((a.stretching / finer.stretching - 4.0).abs() < 1e-12);
+            assert!((a.bending / finer.bending - 16.0).abs() < 1e-12);
+            assert!((a.stretching / stiffer.stretching - 2.0).abs() < 1e-12 && (a.bending / stiffer.bending - 2.0).abs() < 1e-12);
+            assert_eq!(a.dt(), a.stretching.min(a.bending));
+            let floppy = time_step_limit(h, 0.0, 0.0, scheme);
+            assert!(floppy.stretching.is_infinite() && floppy.dt().is_infinite());
+        }
+        // the implicit step lifts both limits
+        let (ex, im) = (time_step_limit(0.05, 1.0, 1e-3, FiberScheme::Explicit), time_step_limit(0.05, 1.0, 1e-3, FiberScheme::Implicit));
+        assert!(im.stretching > ex.stretching && im.bending > ex.bending);
     }
 }

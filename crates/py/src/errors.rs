@@ -21,9 +21,22 @@ pub enum Kind {
     Engine,
 }
 
+/// Where a numerical failure of a run happened: the attributes `step`, `time` and `field` of
+/// `NumericalError` (each `None` where the error does not know it).
+#[derive(Default)]
+pub struct Location {
+    pub step: Option<u64>,
+    pub time: Option<f64>,
+    pub field: Option<&'static str>,
+}
+
 /// A core error the binding can raise: its class; the message is its `Display`.
 pub trait ToPyErr: std::fmt::Display {
     fn kind(&self) -> Kind;
+    /// Where a numerical failure happened, for `NumericalError`'s attributes.
+    fn location(&self) -> Location {
+        Location::default()
+    }
 }
 
 macro_rules! invalid_input {
@@ -63,17 +76,28 @@ impl ToPyErr for EngineError {
             EngineError::Length { .. } | EngineError::Parameter { .. } | EngineError::Conflict(_) => Kind::InvalidInput,
         }
     }
+    fn location(&self) -> Location {
+        match *self {
+            EngineError::Blowup { step, time, field } => Location { step: Some(step), time: Some(time), field: Some(field) },
+            EngineError::NotConverged { step, .. } => Location { step: Some(step), time: None, field: Some("u") },
+            _ => Location::default(),
+        }
+    }
 }
 
-fn hierarchy_error(class: &str, msg: String) -> PyErr {
+/// An instance of `activefiber.errors.<class>` with the message, and for a `NumericalError`
+/// the location's attributes set.
+fn hierarchy_error(class: &str, msg: String, at: Location) -> PyErr {
     Python::attach(|py| {
-        let cls = py.import("activefiber.errors").and_then(|m| m.getattr(class));
-        match cls {
-            Ok(cls) => match cls.call1((msg.clone(),)) {
-                Ok(inst) => PyErr::from_value(inst),
-                Err(e) => e,
-            },
-            Err(_) => PyRuntimeError::new_err(msg),
+        let made = py.import("activefiber.errors").and_then(|m| m.getattr(class)).and_then(|cls| cls.call1((msg.clone(),)));
+        let inst = match made {
+            Ok(inst) => inst,
+            Err(_) => return PyRuntimeError::new_err(msg),
+        };
+        let set = inst.setattr("step", at.step).and_then(|_| inst.setattr("time", at.time)).and_then(|_| inst.setattr("field", at.field));
+        match set {
+            Ok(()) => PyErr::from_value(inst),
+            Err(e) => e,
         }
     })
 }
@@ -82,8 +106,8 @@ pub fn to_pyerr<E: ToPyErr>(e: E) -> PyErr {
     let msg = e.to_string();
     match e.kind() {
         Kind::InvalidInput => PyValueError::new_err(msg),
-        Kind::Numerical => hierarchy_error("NumericalError", msg),
-        Kind::Engine => hierarchy_error("ActiveFiberError", msg),
+        Kind::Numerical => hierarchy_error("NumericalError", msg, e.location()),
+        Kind::Engine => hierarchy_error("ActiveFiberError", msg, Location::default()),
     }
 }
 
@@ -94,5 +118,5 @@ pub fn panic_error(payload: Box<dyn std::any::Any + Send>) -> PyErr {
         .map(|s| s.to_string())
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".to_string());
-    hierarchy_error("ActiveFiberError", format!("internal error in the Rust engine (please report): {msg}"))
+    hierarchy_error("ActiveFiberError", format!("internal error in the Rust engine (please report): {msg}"), Location::default())
 }

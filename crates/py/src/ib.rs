@@ -126,6 +126,18 @@ fn kernel_width(name: &str) -> PyResult<usize> {
     Ok(activefiber_ib::kernel(name).map_err(ib_err)?.width())
 }
 
+/// The hydrodynamic radius `r_h / h` of kernel `name`, measured on `n³` cells of the MAC
+/// grid's periodic Stokes solver (GIL released); `n = 32` is the value every scene uses.
+#[pyfunction]
+#[pyo3(signature = (name, n=32))]
+fn hydrodynamic_radius(py: Python<'_>, name: &str, n: usize) -> PyResult<f64> {
+    let k = activefiber_ib::kernel(name).map_err(ib_err)?;
+    if !(8..=256).contains(&n) {
+        return Err(PyValueError::new_err(format!("n = {n} is not allowed; expected a number of cells in [8, 256]")));
+    }
+    detached(py, || activefiber_engine::hydrodynamic_radius_on(k, n))
+}
+
 /// Names of the registered kernels, the default first.
 #[pyfunction]
 fn kernel_names() -> Vec<&'static str> {
@@ -137,5 +149,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kernel_phi, m)?)?;
     m.add_function(wrap_pyfunction!(kernel_width, m)?)?;
     m.add_function(wrap_pyfunction!(kernel_names, m)?)?;
+    m.add_function(wrap_pyfunction!(hydrodynamic_radius, m)?)?;
     Ok(())
 }

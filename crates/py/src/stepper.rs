@@ -10,7 +10,7 @@ use activefiber_grid::Grid;
 use activefiber_ib::kernel;
 use activefiber_sphere::DomainOptions;
 use ndarray::{Array2, Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4};
+use numpy::{IntoPyArray, PyArray2, PyArray3, PyArray4};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -44,7 +44,7 @@ fn adaptive_config(scene: &Bound<'_, PyAny>) -> PyResult<Option<AdaptiveConfig>>
 
 /// The engine's configuration of a validated `Scene` with its initial state.
 #[allow(clippy::too_many_arguments)]
-fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec<f64>>, fiber_offsets: Option<Vec<usize>>, tracers: Option<Vec<f64>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>) -> PyResult<StepConfig> {
+fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec<f64>>, fiber_offsets: Option<Vec<usize>>, tracers: Option<Vec<f64>>, closure: Option<&Bound<'_, PyBinghamClosure>>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>) -> PyResult<StepConfig> {
     let (n, length): (usize, f64) = (field(scene, "domain", "n")?, field(scene, "domain", "length")?);
     let grid = Grid::new(n, length).map_err(crate::errors::to_pyerr)?;
     let kern = kernel(&field::<String>(scene, "domain", "kernel")?).map_err(crate::errors::to_pyerr)?;
@@ -84,13 +84,23 @@ fn step_config(scene: &Bound<'_, PyAny>, q0: Option<Vec<f64>>, fiber: Option<Vec
                 other => return Err(PyValueError::new_err(format!("suspension.tangent_field = {other:?} is not allowed; expected \"vector\" or \"tensor\""))),
             };
             let ds = field::<f64>(scene, "fiber", "ds_over_h")? * grid.h();
-            let r_h = r_h.ok_or_else(|| PyValueError::new_err("r_h: a scene with a fiber needs its hydrodynamic radius (activefiber.ib.hydrodynamic_radius)"))?;
             let scheme = crate::fiber::fiber_scheme(&field::<String>(scene, "time", "fiber_scheme")?)?;
             let chains = fiber_offsets.map(Chains::from_offsets).transpose().map_err(crate::errors::to_pyerr)?;
-            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, chains, tangent_field, r_h, scheme })
+            Some(FiberConfig { params: FiberParams { e: field(scene, "fiber", "E")?, k: field(scene, "fiber", "K")?, beta: 0.0, ds }, points, chains, tangent_field, scheme })
         }
     };
     Ok(StepConfig { grid, dt: field(scene, "time", "dt")?, kernel: kern, domain, suspension, fiber, tracers, adaptive: adaptive_config(scene)? })
+}
+
+/// The named pieces of a `carried` dict, each a float64 array.
+fn carried_pieces(d: &Bound<'_, PyDict>) -> PyResult<Vec<(String, Vec<f64>)>> {
+    d.iter()
+        .map(|(k, v)| {
+            let name: String = k.extract().map_err(|_| PyValueError::new_err(format!("carried: the key {k} is not a str; expected the names of Stepper.carried()")))?;
+            let values = flat(Some(&v), "carried")?.expect("not None");
+            Ok((name, values))
+        })
+        .collect()
 }
 
 /// The scene's time stepper. Build once; `run(k)` advances k steps without the GIL.
@@ -107,15 +117,15 @@ impl PyStepper {
     /// suspension; outside a sphere it is replaced by the wall's anchoring), fiber points
     /// (`(N, 3)` or None; several fibers one after the other, fiber c at points
     /// `fiber_offsets[c] .. fiber_offsets[c + 1]`, one fiber when `fiber_offsets` is None), tracer points (`(T, 3)` or None), the closure (None without a
-    /// suspension), the fiber's hydrodynamic radius `r_h`, the sphere factor cache folder, and
+    /// suspension), the sphere factor cache folder, and
     /// `imposed_tangent`, a 3-vector τ whose uniform `T = ττ` aligns the suspension in place of
     /// a fiber's (the frozen space-filling fiber of the linear stability analysis' base state
     /// when |τ| = 1).
     #[new]
-    #[pyo3(signature = (scene, q0=None, fiber=None, tracers=None, closure=None, *, r_h=None, cache_dir=None, imposed_tangent=None, fiber_offsets=None))]
+    #[pyo3(signature = (scene, q0=None, fiber=None, tracers=None, closure=None, *, cache_dir=None, imposed_tangent=None, fiber_offsets=None))]
     #[allow(clippy::too_many_arguments)]
-    fn new(py: Python<'_>, scene: &Bound<'_, PyAny>, q0: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, closure: Option<&Bound<'_, PyBinghamClosure>>, r_h: Option<f64>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>, fiber_offsets: Option<Vec<usize>>) -> PyResult<Self> {
-        let config = step_config(scene, flat(q0, "q0")?, flat(fiber, "fiber")?, fiber_offsets, flat(tracers, "tracers")?, closure, r_h, cache_dir, imposed_tangent)?;
+    fn new(py: Python<'_>, scene: &Bound<'_, PyAny>, q0: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, closure: Option<&Bound<'_, PyBinghamClosure>>, cache_dir: Option<String>, imposed_tangent: Option<[f64; 3]>, fiber_offsets: Option<Vec<usize>>) -> PyResult<Self> {
+        let config = step_config(scene, flat(q0, "q0")?, flat(fiber, "fiber")?, fiber_offsets, flat(tracers, "tracers")?, closure, cache_dir, imposed_tangent)?;
         let n = config.grid.n();
         let radius = match &config.domain {
             DomainConfig::Sphere { options, .. } => Some(options.radius),
@@ -175,18 +185,27 @@ impl PyStepper {
         st.tracer_points().map(|x| Array2::from_shape_vec((x.len() / 3, 3), x.to_vec()).expect("shape").into_pyarray(py))
     }
 
-    /// Restore an exact state (checkpoint); `carried` is `carried()` of the same moment.
+    /// Restore an exact state (checkpoint); `carried` is `carried()` of the same moment, a dict
+    /// of its named pieces (every piece this scene carries, no other).
     #[pyo3(signature = (step, time, q=None, fiber=None, tracers=None, carried=None))]
-    fn set_state(&self, step: u64, time: f64, q: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, carried: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let (q, f, t, c) = (flat(q, "q")?, flat(fiber, "fiber")?, flat(tracers, "tracers")?, flat(carried, "carried")?);
+    fn set_state(&self, step: u64, time: f64, q: Option<&Bound<'_, PyAny>>, fiber: Option<&Bound<'_, PyAny>>, tracers: Option<&Bound<'_, PyAny>>, carried: Option<&Bound<'_, PyDict>>) -> PyResult<()> {
+        let (q, f, t) = (flat(q, "q")?, flat(fiber, "fiber")?, flat(tracers, "tracers")?);
+        let carried = carried.map(carried_pieces).transpose()?;
+        let views: Option<Vec<(&str, &[f64])>> = carried.as_ref().map(|c| c.iter().map(|(name, v)| (name.as_str(), v.as_slice())).collect());
         let mut st = self.inner.lock().unwrap();
-        st.set_state(step, time, q.as_deref(), f.as_deref(), t.as_deref(), c.as_deref()).map_err(crate::errors::to_pyerr)
+        st.set_state(step, time, q.as_deref(), f.as_deref(), t.as_deref(), views.as_deref()).map_err(crate::errors::to_pyerr)
     }
 
-    /// The state the next step needs besides Q, fiber and tracers (the periodic active force
-    /// spectra), as a flat float64 array; empty when the scene carries nothing.
-    fn carried<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.lock().unwrap().carried_state().into_pyarray(py)
+    /// The state the next step needs besides Q, fiber and tracers, as a dict of named float64
+    /// arrays (names from `CARRIED_STATE`: the periodic active force spectra, or with the
+    /// constraint stress the last face velocity; the adaptive step's level and calm count);
+    /// empty when the scene carries nothing.
+    fn carried<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (name, values) in self.inner.lock().unwrap().carried_state() {
+            d.set_item(name, values.into_pyarray(py))?;
+        }
+        Ok(d)
     }
 
     /// Cells whose centre is inside the sphere (`(n, n, n)` bool); None in a periodic box or
@@ -197,41 +216,22 @@ impl PyStepper {
         st.inside().map(|m| Array3::from_shape_vec((n, n, n), m.to_vec()).expect("shape").into_pyarray(py))
     }
 
-    /// Per-frame diagnostics: fiber energy parts and stretch of the current state, max |u| of
-    /// the last step, closure projections, the constraint stress' Stokes solves (`flow_iterations`,
-    /// only with σ_b ≠ 0), with an adaptive step the next substep's `dt`, the smallest
-    /// accepted `dt_min`, and the accepted `substeps`, `rejected_steps` and `forced_steps` (accepted at the smallest step over a
-    /// tolerance), and seconds per phase;
-    /// counts and timings since the last call (reset).
+    /// Per-frame diagnostics, a dict with exactly the names of the scene's groups of
+    /// `DIAGNOSTICS` (the fiber's energy parts and stretch of the current state, max |u| of the
+    /// last step, the suspension's mean and largest scalar order over the fluid, closure
+    /// projections, the constraint stress' Stokes solves, the adaptive step's dt and substep
+    /// counts), and `timings`, seconds per phase; counts and timings since the last call (reset).
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let mut st = self.inner.lock().unwrap();
-        st.refresh().map_err(crate::errors::to_pyerr)?;
+        let (values, timings) = detached(py, || {
+            let mut st = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+            Ok::<_, activefiber_engine::EngineError>((st.diagnostics()?, st.take_timings()))
+        })?;
         let d = PyDict::new(py);
-        if let Some(f) = st.fiber() {
-            let e = f.energy();
-            d.set_item("fiber_energy", e.total())?;
-            d.set_item("fiber_bending", e.bending)?;
-            d.set_item("fiber_stretching", e.stretching)?;
-            d.set_item("fiber_alignment", e.alignment)?;
-            let s = f.stretch().map_err(crate::errors::to_pyerr)?;
-            d.set_item("stretch_max", s.max)?;
-            d.set_item("stretch_mean", s.mean)?;
-            d.set_item("stretch_min", s.min)?;
-        }
-        d.set_item("max_u", st.velocity().iter().fold(0.0f64, |a, b| a.max(b.abs())))?;
-        d.set_item("closure_projections", st.take_projected())?;
-        if let Some(n) = st.take_flow_iterations() {
-            d.set_item("flow_iterations", n)?;
-        }
-        if let Some(a) = st.take_adaptive() {
-            d.set_item("dt", a.dt)?;
-            d.set_item("dt_min", if a.dt_min.is_finite() { a.dt_min } else { a.dt })?;
-            d.set_item("substeps", a.accepted)?;
-            d.set_item("rejected_steps", a.rejected)?;
-            d.set_item("forced_steps", a.forced)?;
+        for (name, value) in values {
+            d.set_item(name, value)?;
         }
         let t = PyDict::new(py);
-        for (name, secs) in st.take_timings() {
+        for (name, secs) in timings {
             t.set_item(name, secs)?;
         }
         d.set_item("timings", t)?;
@@ -241,5 +241,11 @@ impl PyStepper {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyStepper>()?;
+    m.add("CARRIED_STATE", activefiber_engine::CARRIED_STATE.to_vec())?;
+    let groups = PyDict::new(m.py());
+    for (group, names) in activefiber_engine::DIAGNOSTICS {
+        groups.set_item(group, names.to_vec())?;
+    }
+    m.add("DIAGNOSTICS", groups)?;
     Ok(())
 }

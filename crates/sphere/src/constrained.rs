@@ -29,8 +29,9 @@ pub struct FactorInfo {
     pub cache_note: Option<String>,
 }
 
-/// Build or load the factor of the mobility of `op`.
-pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(SpdFactor, FactorInfo), SphereError> {
+/// Build or load the factor of the mobility of `op` (through [`crate::SphereDomain`], which
+/// checks the memory first).
+pub(crate) fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(SpdFactor, FactorInfo), SphereError> {
     let t0 = Instant::now();
     let mut note = None;
     if let Some((cache, key)) = &cache {
@@ -81,7 +82,7 @@ pub struct ConstrainedStokes {
 }
 
 impl ConstrainedStokes {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: SpdFactor) -> Result<Self, SphereError> {
+    pub(crate) fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: SpdFactor) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Faces);
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
         Ok(ConstrainedStokes { stokes: StokesSolver::new(grid), markers: sp, factor, rhs: vec![0.0; 3 * grid.size()], lambda: vec![0.0; 3 * markers.len()], last_multiplier_norm: 0.0 })
@@ -122,7 +123,7 @@ pub struct ConstrainedHelmholtz {
 }
 
 impl ConstrainedHelmholtz {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: SpdFactor) -> Result<Self, SphereError> {
+    pub(crate) fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: SpdFactor) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Nodes(NodeKind::Center));
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
         Ok(ConstrainedHelmholtz { helmholtz: HelmholtzSolver::new(grid), kappa, markers: sp, factor, rhs: Vec::new(), at_markers: Vec::new(), columns: Vec::new() })

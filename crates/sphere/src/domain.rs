@@ -1,5 +1,10 @@
 //! A confined scene: grid, kernel, markers and the factors of its mobility matrices, built with
 //! every argument checked and the memory they need measured before any matrix is formed.
+//!
+//! [`SphereDomain`] is the one composition of the sphere: the engine's step takes its owned
+//! solvers ([`SphereDomain::stokes_solver`], [`SphereDomain::helmholtz_solver`]) and Python's
+//! `SphereDomain` keeps them ([`SphereDomain::prepare_stokes`], ...). Both go through the same
+//! checks, the same cache key and the same memory guard on every factor.
 
 use crate::mobility::Operator;
 use crate::{mobility_factor, CacheKey, ConstrainedHelmholtz, ConstrainedStokes, FactorCache, FactorInfo, Markers, SphereError};
@@ -36,12 +41,13 @@ impl Default for DomainOptions {
 }
 
 /// Bytes of the dense matrices a scene with `nb` markers holds: the `3Nb × 3Nb` Stokes factor
-/// and `helmholtz` factors of `Nb × Nb` (each matrix is factored in place, so formation needs no
-/// second copy).
-pub fn matrix_bytes(nb: usize, helmholtz: usize) -> u64 {
+/// (if `stokes`) and `helmholtz` factors of `Nb × Nb` (each matrix is factored in place, so
+/// formation needs no second copy).
+pub fn matrix_bytes(nb: usize, stokes: bool, helmholtz: usize) -> u64 {
     // saturating: a marker count far too large must give "too large", not wrap around
     let square = (nb as u64).saturating_mul(nb as u64);
-    square.saturating_mul(9 + helmholtz as u64).saturating_mul(8)
+    let blocks = if stokes { 9 } else { 0 } + helmholtz as u64;
+    square.saturating_mul(blocks).saturating_mul(8)
 }
 
 /// `MemAvailable` of `/proc/meminfo` in bytes (`None` where it cannot be read).
@@ -64,7 +70,7 @@ fn check_memory(needed: u64) -> Result<(), SphereError> {
 }
 
 /// Check the scene arguments and build its markers (no matrix is formed).
-pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> Result<Markers, SphereError> {
+fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> Result<Markers, SphereError> {
     let h = grid.h();
     let r = opts.radius;
     if !(r.is_finite() && r > 0.0) {
@@ -89,12 +95,12 @@ pub fn scene_markers(grid: &Grid, kernel: &dyn Kernel, opts: &DomainOptions) -> 
     }
     // the matrices' memory is checked from the marker count before the markers are placed
     let count = Markers::count_for_spacing(r - opts.inset_h * h, s * h)?;
-    check_memory(matrix_bytes(count, 1))?;
+    check_memory(matrix_bytes(count, true, 1))?;
     Markers::fibonacci(r - opts.inset_h * h, count)
 }
 
 /// The cache key of the factor of `op` for this scene.
-pub fn factor_key(grid: &Grid, kernel: &dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64) -> CacheKey {
+fn factor_key(grid: &Grid, kernel: &dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64) -> CacheKey {
     let (kind, kappa) = match op {
         Operator::Stokes => ("stokes", 0.0),
         Operator::Helmholtz { kappa } => ("helmholtz", kappa),
@@ -143,36 +149,57 @@ impl SphereDomain {
         (self.stokes.as_ref().map(|s| &s.1), self.helmholtz.iter().map(|(h, i)| (h.kappa(), i)).collect())
     }
 
+    /// Refuse, before any matrix is formed, a set of factors (the Stokes one if `stokes`, and
+    /// `helmholtz` screened-Poisson ones, e.g. one per level of an adaptive step) that would not
+    /// fit in memory together.
+    pub fn check_memory_for(&self, stokes: bool, helmholtz: usize) -> Result<(), SphereError> {
+        check_memory(matrix_bytes(self.markers.len(), stokes, helmholtz))
+    }
+
+    /// Form (or load from the cache) the factor of `op`, after checking that it fits in the
+    /// memory available now (the factors formed before it are already resident, so the check
+    /// is cumulative).
     fn factor(&self, op: Operator) -> Result<(crate::SpdFactor, FactorInfo), SphereError> {
-        let extra = match op {
-            Operator::Stokes => 9,
-            Operator::Helmholtz { .. } => 1,
+        let (stokes, helmholtz) = match op {
+            Operator::Stokes => (true, 0),
+            Operator::Helmholtz { .. } => (false, 1),
         };
-        let nb = self.markers.len() as u64;
-        check_memory(8 * nb * nb * extra)?;
+        self.check_memory_for(stokes, helmholtz)?;
         let cache = self.opts.cache_dir.as_ref().map(|d| (FactorCache::new(d), factor_key(&self.grid, self.kernel, &self.markers, op, self.opts.tikhonov)));
         mobility_factor(self.grid, self.kernel, &self.markers, op, self.opts.tikhonov, cache.as_ref().map(|(c, k)| (c, k.clone())))
     }
 
-    /// Build (or load) the Stokes factor now.
+    /// A no-slip Stokes solver of its own, with its factor formed or loaded now.
+    pub fn stokes_solver(&self) -> Result<(ConstrainedStokes, FactorInfo), SphereError> {
+        let (f, info) = self.factor(Operator::Stokes)?;
+        Ok((ConstrainedStokes::new(self.grid, self.kernel, &self.markers, f)?, info))
+    }
+
+    /// A Dirichlet screened-Poisson solver `I - κΔ` of its own, with its factor formed or
+    /// loaded now.
+    pub fn helmholtz_solver(&self, kappa: f64) -> Result<(ConstrainedHelmholtz, FactorInfo), SphereError> {
+        if !(kappa.is_finite() && kappa >= 0.0) {
+            return Err(SphereError::Invalid { name: "kappa", value: kappa.to_string(), allowed: "a finite number >= 0".into() });
+        }
+        let (f, info) = self.factor(Operator::Helmholtz { kappa })?;
+        Ok((ConstrainedHelmholtz::new(self.grid, self.kernel, &self.markers, kappa, f)?, info))
+    }
+
+    /// Build (or load) the Stokes factor now and keep its solver.
     pub fn prepare_stokes(&mut self) -> Result<&FactorInfo, SphereError> {
         if self.stokes.is_none() {
-            let (f, info) = self.factor(Operator::Stokes)?;
-            self.stokes = Some((ConstrainedStokes::new(self.grid, self.kernel, &self.markers, f)?, info));
+            self.stokes = Some(self.stokes_solver()?);
         }
         Ok(&self.stokes.as_ref().unwrap().1)
     }
 
-    /// Index of the Helmholtz solver for `kappa`, built (or loaded) if new.
+    /// Index of the kept Helmholtz solver for `kappa`, built (or loaded) if new.
     pub fn prepare_helmholtz(&mut self, kappa: f64) -> Result<usize, SphereError> {
-        if !(kappa.is_finite() && kappa >= 0.0) {
-            return Err(SphereError::Invalid { name: "kappa", value: kappa.to_string(), allowed: "a finite number >= 0".into() });
-        }
         if let Some(i) = self.helmholtz.iter().position(|(h, _)| h.kappa() == kappa) {
             return Ok(i);
         }
-        let (f, info) = self.factor(Operator::Helmholtz { kappa })?;
-        self.helmholtz.push((ConstrainedHelmholtz::new(self.grid, self.kernel, &self.markers, kappa, f)?, info));
+        let solver = self.helmholtz_solver(kappa)?;
+        self.helmholtz.push(solver);
         Ok(self.helmholtz.len() - 1)
     }
 

@@ -3,7 +3,12 @@
 
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{kernel, Placement, Spreader};
-use activefiber_sphere::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, Markers, Operator};
+use activefiber_sphere::{DomainOptions, SphereDomain};
+
+/// The sphere of radius 1 with markers on it (no inset) at `spacing_h` grid spacings.
+fn unit_sphere(grid: Grid, spacing_h: f64) -> SphereDomain {
+    SphereDomain::new(grid, kernel("bkp6").unwrap(), DomainOptions { radius: 1.0, spacing_h, inset_h: 0.0, tikhonov: 0.0, cache_dir: None }).unwrap()
+}
 
 const OMEGA: [f64; 3] = [0.3, -0.5, 0.8];
 
@@ -15,9 +20,9 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 fn rotating_flow(n: usize, length: f64, spacing_h: f64) -> (f64, f64, f64) {
     let grid = Grid::new(n, length).unwrap();
     let k = kernel("bkp6").unwrap();
-    let markers = Markers::with_spacing(1.0, spacing_h * grid.h()).unwrap();
-    let (factor, _) = mobility_factor(grid, k, &markers, Operator::Stokes, 0.0, None).unwrap();
-    let mut solver = ConstrainedStokes::new(grid, k, &markers, factor).unwrap();
+    let sphere = unit_sphere(grid, spacing_h);
+    let markers = sphere.markers();
+    let (mut solver, _) = sphere.stokes_solver().unwrap();
     let size = grid.size();
     let mut f = vec![0.0; 3 * size];
     let mut exact = vec![0.0; 3 * size];
@@ -76,10 +81,10 @@ fn test_dirichlet_helmholtz_interior_error_and_boundary_values() {
     for (n, length) in [(24usize, 3.6), (32, 2.8)] {
         let grid = Grid::new(n, length).unwrap();
         let k = kernel("bkp6").unwrap();
-        let markers = Markers::with_spacing(1.0, 1.5 * grid.h()).unwrap();
-        let (factor, info) = mobility_factor(grid, k, &markers, Operator::Helmholtz { kappa }, 0.0, None).unwrap();
+        let sphere = unit_sphere(grid, 1.5);
+        let markers = sphere.markers();
+        let (mut solver, info) = sphere.helmholtz_solver(kappa).unwrap();
         assert!(info.condition.is_finite());
-        let mut solver = ConstrainedHelmholtz::new(grid, k, &markers, kappa, factor).unwrap();
         let size = grid.size();
         let mut g = vec![0.0; 2 * size];
         let mut exact = vec![f64::NAN; size];

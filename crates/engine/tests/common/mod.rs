@@ -67,9 +67,15 @@ pub fn config(grid: Grid, sigma_a: f64, with_fiber: bool, tracers: Option<Vec<f6
         kernel: kernel("bkp6").unwrap(),
         domain: DomainConfig::Periodic,
         suspension: Some(SuspensionConfig { params: SuspensionParams { sigma_a, d_t: 5e-3, d_r: 1e-3, beta: 0.3, sigma_b: 0.0, zeta: 0.0 }, closure: Box::new(IsotropicClosure), q0: perturbed_q(&grid, 0.05), imposed_tangent: None }),
-        fiber: with_fiber.then(|| FiberConfig { params: FiberParams { e: 1e-3, k: 1.0, beta: 0.0, ds }, points: helix(ds, 30), chains: None, tangent_field: TangentField::Vector, r_h: 1.4685 * grid.h(), scheme: FiberScheme::Explicit }),
+        fiber: with_fiber.then(|| FiberConfig { params: FiberParams { e: 1e-3, k: 1.0, beta: 0.0, ds }, points: helix(ds, 30), chains: None, tangent_field: TangentField::Vector, scheme: FiberScheme::Explicit }),
         tracers,
         adaptive: None,
     }
 }
 
+
+/// `Stepper::carried_state` as the borrowed pieces `Stepper::set_state` takes.
+#[allow(dead_code)]
+pub fn pieces<'a>(carried: &'a [(&'static str, Vec<f64>)]) -> Vec<(&'static str, &'a [f64])> {
+    carried.iter().map(|(name, v)| (*name, v.as_slice())).collect()
+}
