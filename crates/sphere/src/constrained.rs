@@ -30,9 +30,10 @@ pub struct FactorInfo {
     pub cache_note: Option<String>,
 }
 
-/// Build or load the factor of the mobility of `op`: 8 blocks on a reflection-symmetric marker
-/// set, one dense matrix otherwise.
-pub fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(BoundaryFactor, FactorInfo), SphereError> {
+/// Build or load the factor of the mobility of `op` (through [`crate::SphereDomain`], which
+/// checks the memory first): 8 blocks on a reflection-symmetric marker set, one dense matrix
+/// otherwise.
+pub(crate) fn mobility_factor(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, op: Operator, tikhonov: f64, cache: Option<(&FactorCache, CacheKey)>) -> Result<(BoundaryFactor, FactorInfo), SphereError> {
     let t0 = Instant::now();
     let mut note = None;
     let info = |f: &BoundaryFactor, from_cache: bool, cache_note: Option<String>| FactorInfo { dim: f.dim(), condition: f.condition(), shift: f.shift(), seconds: t0.elapsed().as_secs_f64(), bytes: f.bytes(), from_cache, cache_note };
@@ -83,7 +84,7 @@ pub struct ConstrainedStokes {
 }
 
 impl ConstrainedStokes {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
+    pub(crate) fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Faces);
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
         Ok(ConstrainedStokes { stokes: StokesSolver::new(grid), markers: sp, factor: factor.into(), rhs: vec![0.0; 3 * grid.size()], lambda: vec![0.0; 3 * markers.len()], last_multiplier_norm: 0.0 })
@@ -124,7 +125,7 @@ pub struct ConstrainedHelmholtz {
 }
 
 impl ConstrainedHelmholtz {
-    pub fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
+    pub(crate) fn new(grid: Grid, kernel: &'static dyn Kernel, markers: &Markers, kappa: f64, factor: impl Into<BoundaryFactor>) -> Result<Self, SphereError> {
         let mut sp = Spreader::new(grid, kernel, Placement::Nodes(NodeKind::Center));
         sp.set_points(&markers.points).map_err(|e| SphereError::Invalid { name: "markers", value: markers.len().to_string(), allowed: e.to_string() })?;
         Ok(ConstrainedHelmholtz { helmholtz: HelmholtzSolver::new(grid), kappa, markers: sp, factor: factor.into(), rhs: Vec::new(), at_markers: Vec::new(), columns: Vec::new() })

@@ -3,7 +3,7 @@
 
 use activefiber_grid::Grid;
 use activefiber_ib::kernel;
-use activefiber_sphere::{form_mobility_with, BlockFactor, BoundaryFactor, ConstrainedHelmholtz, ConstrainedStokes, DomainOptions, Formation, MarkerSet, Markers, Operator, SpdFactor, SphereDomain};
+use activefiber_sphere::{form_mobility_with, BlockFactor, BoundaryFactor, DomainOptions, Formation, MarkerSet, Markers, Operator, SpdFactor, SphereDomain};
 use faer::Mat;
 
 /// The symmetric markers of the default scene (1.75h, inset -0.45) in a 24³ box of side 3.
@@ -64,43 +64,6 @@ fn test_block_solve_equals_dense_solve_for_six_helmholtz_fields() {
     assert!(diff < 1e-10, "block and dense Helmholtz solves differ by {diff:e}");
     assert!(residual < 1e-10, "block Helmholtz residual {residual:e}");
     assert_eq!(8 * bb, db);
-}
-
-#[test]
-fn test_constrained_solves_with_block_and_dense_factors_agree() {
-    let (grid, markers) = scene();
-    let k = kernel("bkp6").unwrap();
-    let size = grid.size();
-    // a smooth force with no symmetry
-    let f: Vec<f64> = (0..3 * size).map(|p| ((p % size) as f64 * 0.013 + (p / size) as f64).sin()).collect();
-    let mut u = [vec![0.0; 3 * size], vec![0.0; 3 * size]];
-    for (out, blocks) in u.iter_mut().zip([true, false]) {
-        let factor: BoundaryFactor = if blocks {
-            BlockFactor::form(grid, k, &markers, Operator::Stokes, 0.0).unwrap().into()
-        } else {
-            SpdFactor::new(form_mobility_with(grid, k, &markers.points, Operator::Stokes, Formation::Spectral).unwrap(), 0.0).unwrap().into()
-        };
-        ConstrainedStokes::new(grid, k, &markers, factor).unwrap().solve(&f, out);
-    }
-    let scale = u[1].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    let diff = u[0].iter().zip(&u[1]).fold(0.0f64, |a, (x, y)| a.max((x - y).abs())) / scale;
-    assert!(diff < 1e-10, "constrained Stokes velocities differ by {diff:e}");
-    let kappa = 0.01;
-    let g: Vec<f64> = (0..6 * size).map(|p| ((p % size) as f64 * 0.007).cos() + (p / size) as f64).collect();
-    let b: Vec<f64> = (0..6 * markers.len()).map(|i| (i as f64 * 0.11).sin()).collect();
-    let mut phi = [vec![0.0; 6 * size], vec![0.0; 6 * size]];
-    for (out, blocks) in phi.iter_mut().zip([true, false]) {
-        let op = Operator::Helmholtz { kappa };
-        let factor: BoundaryFactor = if blocks {
-            BlockFactor::form(grid, k, &markers, op, 0.0).unwrap().into()
-        } else {
-            SpdFactor::new(form_mobility_with(grid, k, &markers.points, op, Formation::Spectral).unwrap(), 0.0).unwrap().into()
-        };
-        ConstrainedHelmholtz::new(grid, k, &markers, kappa, factor).unwrap().solve(&g, &b, out);
-    }
-    let scale = phi[1].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    let diff = phi[0].iter().zip(&phi[1]).fold(0.0f64, |a, (x, y)| a.max((x - y).abs())) / scale;
-    assert!(diff < 1e-10, "constrained Helmholtz fields differ by {diff:e}");
 }
 
 #[test]
