@@ -87,9 +87,11 @@ def test_an_adaptive_run_stores_the_step_per_frame(warm):
         assert set(run.diagnostic("dt")) <= {dt, dt / 2, dt / 4}
 
 
-def test_an_adaptive_run_resumes_bitwise_at_its_level(warm):
+@pytest.mark.parametrize("scheme", ["explicit", "sbdf2"])
+def test_an_adaptive_run_resumes_bitwise_at_its_level(warm, scheme):
+    # with SBDF2 the carried state holds its history too, restarted at every change of level
     cfl, _, tmp = warm
-    kw = dict(adaptive=True, adaptive_levels=3, cfl=cfl / 2)
+    kw = dict(adaptive=True, adaptive_levels=3, cfl=cfl / 2, fiber_scheme=scheme)
     full = Simulation(scene(tmp, "full.h5", **kw), cache_dir=tmp / "cache").run()
     part = tmp / "part.h5"
     Simulation(scene(tmp, "part.h5", **kw), cache_dir=tmp / "cache").run(until=5)

@@ -118,7 +118,7 @@ def test_two_far_fibers_in_a_passive_fluid_each_relax_as_alone_up_to_their_decay
 # ------------------------------------------------------------------------------ run files
 
 
-@pytest.mark.parametrize("scheme", ["explicit", "implicit"])
+@pytest.mark.parametrize("scheme", ["explicit", "implicit", "sbdf2"])
 def test_a_three_fiber_scene_resumes_bitwise(tmp_path, scheme):
     def make(path, steps):
         return scene(tmp_path, output={"path": str(path), "checkpoint_every": 4},

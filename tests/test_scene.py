@@ -71,6 +71,11 @@ def test_dt_limit_follows_the_fiber_scheme():
         Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 2 * explicit}})
     ok = Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 2 * explicit, "fiber_scheme": "implicit"}})
     assert ok.fiber_dt_limit() == pytest.approx(implicit)
+    # SBDF2: 4x the explicit limit (crates/fiber/src/stability.rs, SBDF2_STRETCH)
+    ok = Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 2 * explicit, "fiber_scheme": "sbdf2"}})
+    assert ok.fiber_dt_limit() == pytest.approx(4 * explicit)
+    with pytest.raises(SceneError, match="sbdf2 fiber stability limit"):
+        Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 5 * explicit, "fiber_scheme": "sbdf2"}})
     with pytest.raises(SceneError, match=f"implicit fiber stability limit {implicit:.4g}"):
         Scene.from_dict({"domain": {"n": 64, "length": 2.4}, "time": {"dt": 1.01 * implicit, "fiber_scheme": "implicit"}})
     with pytest.raises(SceneError, match="time.fiber_scheme = 'crank'.*explicit, implicit"):

@@ -344,7 +344,7 @@ def final_states_on_one_and_two_threads(data, tmp_path, cache_dir=False):
     return states
 
 
-@pytest.mark.parametrize("scheme", ["explicit", "implicit"])
+@pytest.mark.parametrize("scheme", ["explicit", "implicit", "sbdf2"])
 def test_coupled_periodic_step_is_identical_on_one_and_two_threads(tmp_path, scheme):
     # the example periodic fiber scene: active force from the Q spectra plus the spread fiber
     # force (StokesSolver::solve_adding), closure, spreading and the fiber, all in parallel

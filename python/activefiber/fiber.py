@@ -412,8 +412,9 @@ def euler_time_step_limit(h: float, K: float, E: float, kernel: str = "bkp6") ->
 
 def time_step_limit(h: float, K: float, E: float, scheme: str = "explicit", kernel: str = "bkp6") -> dict:
     """Time-step limits of the fiber scheme ``"explicit"`` (forward Euler, as
-    :func:`euler_time_step_limit`) or ``"implicit"`` (the linearly implicit step, ``Δt < 400 h²/K``
-    and ``2100 h⁴/E``; docs/fiber.md, "Time schemes"), for the 6-point kernel.
+    :func:`euler_time_step_limit`), ``"implicit"`` (the linearly implicit step, ``Δt < 400 h²/K``
+    and ``2100 h⁴/E``) or ``"sbdf2"`` (its second-order form, ``Δt < 200 h²/K`` and ``2100 h⁴/E``;
+    docs/fiber.md, "Time schemes"), for the 6-point kernel.
 
     Returns
     -------

@@ -164,8 +164,10 @@ class Time:
     steps              number of steps, integer >= 1; ignored when t_end > 0
     t_end              final time (0: use steps), >= 0
     allow_unstable_dt  run with a dt beyond the fiber stability limit
-    fiber_scheme       "explicit" (forward Euler) or "implicit" (linearly implicit in the fiber's own
-                       elastic force through a local self-mobility; stable at larger dt, docs/fiber.md)
+    fiber_scheme       "explicit" (forward Euler), "implicit" (linearly implicit in the fiber's own
+                       elastic force through a local self-mobility; stable at larger dt, first order)
+                       or "sbdf2" (the same local operator by second-order SBDF, the rest
+                       extrapolated from the last two steps; docs/fiber.md)
     adaptive           step adaptively: dt is then the largest step, each step of dt is made of
                        substeps dt/2^k (k < adaptive_levels), each accepted or undone and halved by
                        the two controls below (docs/time.md)
@@ -179,7 +181,7 @@ class Time:
     steps: int = _spec(100, "integer >= 1", lambda v: v >= 1)
     t_end: float = _spec(0.0, ">= 0 (0: use steps)", _nonneg)
     allow_unstable_dt: bool = _spec(False, "true or false")
-    fiber_scheme: str = _spec("explicit", "explicit or implicit", choices=("explicit", "implicit"))
+    fiber_scheme: str = _spec("explicit", "explicit, implicit or sbdf2", choices=("explicit", "implicit", "sbdf2"))
     adaptive: bool = _spec(False, "true or false")
     adaptive_levels: int = _spec(4, "integer from 1 to 8", lambda v: 1 <= v <= 8)
     cfl: float = _spec(0.5, "> 0", _positive)

@@ -143,8 +143,8 @@ impl StepConfig {
                 if let Some(chains) = chains {
                     fiber.set_chains(chains)?;
                 }
-                if scheme == FiberScheme::Implicit {
-                    fiber.use_implicit(crate::local_mobility(kernel, grid.h())?)?;
+                if scheme.is_implicit() {
+                    fiber.use_scheme(scheme, Some(crate::local_mobility(kernel, grid.h())?))?;
                 }
                 Some(fiber)
             }

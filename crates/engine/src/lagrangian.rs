@@ -6,7 +6,7 @@
 //! the implicit step) to its own points, so the fibers interact only through the fluid.
 
 use crate::EngineError;
-use activefiber_fiber::{Chains, Energy, FiberMechanics, FiberParams, FiberScheme, ImplicitStep, LocalMobility, StretchStats};
+use activefiber_fiber::{Chains, Energy, FiberMechanics, FiberParams, FiberScheme, ImplicitStep, LocalMobility, Sbdf2Step, StretchStats};
 use activefiber_grid::{Grid, NodeKind};
 use activefiber_ib::{Kernel, Placement, Spreader};
 
@@ -57,6 +57,12 @@ impl Mover {
     }
 }
 
+/// The step of a scheme that solves with the local mobility model.
+enum LocalStep {
+    Implicit(ImplicitStep),
+    Sbdf2(Sbdf2Step),
+}
+
 /// The elastic fibers and their buffers.
 pub struct Fiber {
     pub params: FiberParams,
@@ -74,8 +80,9 @@ pub struct Fiber {
     tau_scale: f64,
     values: Vec<f64>,
     last_energy: Energy,
-    /// The implicit step's mobility model and buffers; `None` for forward Euler.
-    implicit: Option<(LocalMobility, ImplicitStep)>,
+    /// The implicit step's mobility model and buffers (and the SBDF2 history); `None` for
+    /// forward Euler.
+    implicit: Option<(LocalMobility, LocalStep)>,
 }
 
 impl Fiber {
@@ -124,27 +131,83 @@ impl Fiber {
 
     /// Advance with the linearly implicit step and this local mobility from now on.
     pub fn use_implicit(&mut self, mobility: LocalMobility) -> Result<(), EngineError> {
-        mobility.validate()?;
-        self.implicit = Some((mobility, ImplicitStep::new()));
+        self.use_scheme(FiberScheme::Implicit, Some(mobility))
+    }
+
+    /// Advance by `scheme` from now on; the schemes but forward Euler need the local mobility.
+    pub fn use_scheme(&mut self, scheme: FiberScheme, mobility: Option<LocalMobility>) -> Result<(), EngineError> {
+        let step = match scheme {
+            FiberScheme::Explicit => None,
+            FiberScheme::Implicit => Some(LocalStep::Implicit(ImplicitStep::new())),
+            FiberScheme::Sbdf2 => Some(LocalStep::Sbdf2(Sbdf2Step::new())),
+        };
+        self.implicit = match (step, mobility) {
+            (None, _) => None,
+            (Some(step), Some(mobility)) => {
+                mobility.validate()?;
+                Some((mobility, step))
+            }
+            (Some(_), None) => return Err(EngineError::Conflict("an implicit fiber scheme needs the local mobility model")),
+        };
         Ok(())
     }
 
     pub fn scheme(&self) -> FiberScheme {
-        if self.implicit.is_some() {
-            FiberScheme::Implicit
-        } else {
-            FiberScheme::Explicit
+        match &self.implicit {
+            None => FiberScheme::Explicit,
+            Some((_, LocalStep::Implicit(_))) => FiberScheme::Implicit,
+            Some((_, LocalStep::Sbdf2(_))) => FiberScheme::Sbdf2,
         }
+    }
+
+    /// Length of the scheme's carried history ([`Fiber::history_into`]): `6N + 1` for SBDF2,
+    /// 0 for the one-step schemes.
+    pub fn history_len(&self) -> usize {
+        match &self.implicit {
+            Some((_, LocalStep::Sbdf2(_))) => 2 * self.mover.x.len() + 1,
+            _ => 0,
+        }
+    }
+
+    /// Append the scheme's history to `out`: SBDF2's last increment, last velocity and last
+    /// step, all zero before its first step ([`Fiber::history_len`] values in every case).
+    pub fn history_into(&self, out: &mut Vec<f64>) {
+        if let Some((_, LocalStep::Sbdf2(s))) = &self.implicit {
+            let h = s.history();
+            if h.is_empty() {
+                out.extend(std::iter::repeat_n(0.0, self.history_len()));
+            } else {
+                out.extend_from_slice(h);
+            }
+        }
+    }
+
+    /// Restore a history of [`Fiber::history_into`]; `None` (or a zero step) clears it, so
+    /// the next step starts the history with the first-order step.
+    pub fn set_history(&mut self, history: Option<&[f64]>) -> Result<(), EngineError> {
+        let points = self.mover.x.len() / 3;
+        if let Some((_, LocalStep::Sbdf2(s))) = self.implicit.as_mut() {
+            match history {
+                Some(h) if h.last().is_some_and(|&dt| dt != 0.0) => s.set_history(h, points)?,
+                _ => s.set_history(&[], points)?,
+            }
+        }
+        Ok(())
     }
 
     /// Step 3 of the time step: move the points (located by the last [`Fiber::evaluate`]) with
     /// the velocity `u`, by the fiber's scheme.
     pub fn advance(&mut self, u: &[f64], dt: f64) -> Result<(), EngineError> {
+        let (params, chains) = (self.params, &self.chains);
         match self.implicit.as_mut() {
             None => self.mover.advance(u, dt),
-            Some((mobility, step)) => {
-                let (params, mobility, chains) = (self.params, *mobility, &self.chains);
+            Some((mobility, LocalStep::Implicit(step))) => {
+                let mobility = *mobility;
                 self.mover.update_with(u, |x, v| Ok(chains.advance_implicit(step, x, v, &params, &mobility, dt)?))
+            }
+            Some((mobility, LocalStep::Sbdf2(step))) => {
+                let mobility = *mobility;
+                self.mover.update_with(u, |x, v| Ok(step.advance(chains, x, v, &params, &mobility, dt)?))
             }
         }
     }

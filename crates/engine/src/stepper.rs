@@ -259,16 +259,18 @@ impl Stepper {
     }
 
     fn physics_carried_len(&self) -> usize {
-        match (&self.flow, self.carries_active_force()) {
+        let flow = match (&self.flow, self.carries_active_force()) {
             (Some(Flow::Periodic(s)), true) => 2 * s.force_spectra().iter().map(Vec::len).sum::<usize>(),
             _ if self.carries_velocity() => self.u.len(),
             _ => 0,
-        }
+        };
+        flow + self.fiber.as_ref().map_or(0, Fiber::history_len)
     }
 
     /// The state the next step needs besides Q, the fiber and the tracers: the active force
     /// spectra, as `(re, im)` pairs of the three components in turn, or with the constraint
-    /// stress the last face velocity (the fixed point's start); then, with an adaptive step,
+    /// stress the last face velocity (the fixed point's start); then the fiber scheme's history
+    /// ([`Fiber::history_into`], SBDF2 only); then, with an adaptive step,
     /// the controller's level and calm count. Empty when the scene carries nothing.
     pub fn carried_state(&self) -> Vec<f64> {
         let mut out = Vec::with_capacity(self.carried_len());
@@ -288,11 +290,22 @@ impl Stepper {
             _ if self.carries_velocity() => out.extend_from_slice(&self.u),
             _ => {}
         }
+        if let Some(f) = &self.fiber {
+            f.history_into(out);
+        }
     }
 
     /// Restore the physics' carried state from `c` ([`Stepper::physics_carried_into`] of the
     /// same moment), or form it from Q when `None`.
     fn restore_physics_carried(&mut self, c: Option<&[f64]>) -> Result<(), EngineError> {
+        let history_len = self.fiber.as_ref().map_or(0, Fiber::history_len);
+        let (c, history) = match c.map(|c| c.split_at(c.len().saturating_sub(history_len))) {
+            Some((c, h)) => (Some(c), Some(h)),
+            None => (None, None),
+        };
+        if let Some(f) = self.fiber.as_mut() {
+            f.set_history(history)?;
+        }
         match c {
             Some(c) if !c.is_empty() && self.carries_velocity() => self.u.copy_from_slice(c),
             Some(c) if !c.is_empty() => {
@@ -348,7 +361,7 @@ impl Stepper {
         let expected = self.carried_len();
         let physics = match carried {
             Some(c) if c.len() != expected => {
-                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the carried state of this scene (active force spectra or velocity, then the adaptive step's level)" });
+                return Err(EngineError::Length { name: "carried", got: c.len(), expected, what: "the carried state of this scene (active force spectra or velocity, the fiber scheme's history, then the adaptive step's level)" });
             }
             Some(c) => {
                 let (physics, control) = c.split_at(self.physics_carried_len());

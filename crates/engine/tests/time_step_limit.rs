@@ -91,8 +91,8 @@ fn stepper(scheme: FiberScheme, shape: fn(usize, f64, f64) -> Vec<f64>, fraction
     let initial_stretch = st0.max.abs().max(st0.min.abs());
     let bkp6 = kernel("bkp6").unwrap();
     let mut fiber = Fiber::new(grid, bkp6, params, x, TangentField::Vector, 1.4685 * h).unwrap();
-    if scheme == FiberScheme::Implicit {
-        fiber.use_implicit(local_mobility(bkp6, h).unwrap()).unwrap();
+    if scheme.is_implicit() {
+        fiber.use_scheme(scheme, Some(local_mobility(bkp6, h).unwrap())).unwrap();
     }
     let dt = fraction * euler_time_step_limit(h, k, e).dt();
     (Stepper::new(grid, dt, None, Some(Flow::Periodic(StokesSolver::new(grid))), Some(fiber), None).unwrap(), initial_stretch)
@@ -206,18 +206,33 @@ fn a_fiber_far_outside_every_scale_of_the_scene_is_reported_as_a_blow_up() {
 /// (10×) and 0.0047 (30×) at ds = h/2, from 0.0094 to 0.0026 and 0.0018 at ds = h.
 #[test]
 fn implicit_scheme_is_stable_at_ten_and_thirty_times_the_explicit_limit() {
-    for fraction in [10.0, 30.0] {
+    assert_local_scheme_is_stable(FiberScheme::Implicit, &[10.0, 30.0]);
+}
+
+/// The SBDF2 scheme on the same scenes, at 3× (where forward Euler blows up) and 5× the limit.
+/// Its stability is narrower than the first-order step's (true over local mobility below 4/3
+/// instead of 2, `activefiber_fiber::Sbdf2Step`), and the dense coil is where the true mobility
+/// exceeds the line's most. Measured: at 8× (ds = h/2) the coil's stretch grows from 0.017 to
+/// 0.087 within 300 steps (no blow-up), at 10× to 0.091; 3× and 5× relax it to 0.0033 and
+/// 0.0037. So `SBDF2_STRETCH` is 4× the explicit constant.
+#[test]
+fn sbdf2_scheme_is_stable_at_three_and_five_times_the_explicit_limit() {
+    assert_local_scheme_is_stable(FiberScheme::Sbdf2, &[3.0, 5.0]);
+}
+
+fn assert_local_scheme_is_stable(scheme: FiberScheme, fractions: &[f64]) {
+    for &fraction in fractions {
         for (ds_over_h, segments) in [(0.5, 100), (1.0, 50)] {
-            let name = format!("implicit coil, ds = {ds_over_h} h, {fraction}x");
-            let (o, _) = run_scheme(FiberScheme::Implicit, coil, fraction, 1.0, 1e-4, ds_over_h, segments, 300);
+            let name = format!("{scheme:?} coil, ds = {ds_over_h} h, {fraction}x");
+            let (o, _) = run_scheme(scheme, coil, fraction, 1.0, 1e-4, ds_over_h, segments, 300);
             eprintln!("{name}: |stretch| {:.2e} -> {:.2e} (max {:.2e}), energy {:.3e} -> {:.3e}", o.initial_stretch, o.final_stretch, o.max_stretch, o.energies.0, o.energies.1);
             assert!(o.blowup.is_none(), "{name}: {:?}", o.blowup);
             assert!(o.max_stretch <= o.initial_stretch, "{name}: stretch grew to {}", o.max_stretch);
             assert!(o.final_stretch < 0.5 * o.initial_stretch, "{name}: the stretch did not relax");
             assert!(o.energies.1 < o.energies.0, "{name}: the energy did not fall: {:?}", o.energies);
         }
-        let name = format!("implicit bending-limited arc, {fraction}x");
-        let (o, _) = run_scheme(FiberScheme::Implicit, arc, fraction, 1e-2, 1e-2, 0.5, 30, 300);
+        let name = format!("{scheme:?} bending-limited arc, {fraction}x");
+        let (o, _) = run_scheme(scheme, arc, fraction, 1e-2, 1e-2, 0.5, 30, 300);
         assert!(o.blowup.is_none(), "{name}: {:?}", o.blowup);
         assert!(o.max_stretch <= 1.0 && o.energies.1 < o.energies.0, "{name}: stretch {}, energies {:?}", o.max_stretch, o.energies);
     }
@@ -244,6 +259,38 @@ fn implicit_scheme_converges_at_first_order_to_the_explicit_reference() {
     // study in benchmarks/ weighs on the paper's scene.
     eprintln!("implicit: max |X - X_ref| = {coarse:.3e} at 0.8x, {fine:.3e} at 0.4x");
     assert!((1.6..2.5).contains(&ratio), "error ratio {ratio} for dt halved");
+}
+
+/// The SBDF2 scheme is second order: over a fixed time, its distance to the explicit reference
+/// (Richardson-extrapolated from 0.05 and 0.025 of the limit, so second-order accurate) falls
+/// with dt = 0.5, 0.25, 0.125 and 0.0625 of the limit with log-log slopes between successive dt
+/// that rise towards 2, the last in [1.8, 2.2] (measured: 1.66, 1.80, 1.89; the stiff
+/// stretching transient of the coil is not yet resolved at the larger dt), and at 0.5× it is
+/// below a quarter of the first-order scheme's error (measured: 3.7e-4).
+#[test]
+fn sbdf2_scheme_converges_at_second_order_to_the_explicit_reference() {
+    let (k, e, ds_over_h, segments) = (1.0, 1e-4, 0.5, 100);
+    let span = 32.0; // in units of the explicit limit: 40 steps of 0.8
+    let points = |scheme, fraction: f64| {
+        let (o, x) = run_scheme(scheme, coil, fraction, k, e, ds_over_h, segments, (span / fraction).round() as u64);
+        assert!(o.blowup.is_none(), "{scheme:?} at {fraction}x: {:?}", o.blowup);
+        x
+    };
+    let (coarse, fine) = (points(FiberScheme::Explicit, 0.05), points(FiberScheme::Explicit, 0.025));
+    let reference: Vec<f64> = fine.iter().zip(&coarse).map(|(f, c)| 2.0 * f - c).collect();
+    let error = |scheme, fraction| points(scheme, fraction).iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let fractions = [0.5, 0.25, 0.125, 0.0625];
+    let errors: Vec<f64> = fractions.iter().map(|&f| error(FiberScheme::Sbdf2, f)).collect();
+    let reference_error = fine.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!("sbdf2: max |X - X_ref| {errors:?} at {fractions:?}x (explicit at 0.025x: {reference_error:.3e})");
+    let (lx, ly): (Vec<f64>, Vec<f64>) = fractions.iter().zip(&errors).map(|(f, e)| (f.ln(), e.ln())).unzip();
+    let slopes: Vec<f64> = ly.windows(2).zip(lx.windows(2)).map(|(y, x)| (y[0] - y[1]) / (x[0] - x[1])).collect();
+    eprintln!("local slopes {slopes:?}");
+    assert!(slopes.windows(2).all(|s| s[1] > s[0]), "slopes {slopes:?} do not rise towards the order");
+    assert!((1.8..2.2).contains(&slopes[2]), "log-log slope {} at the finest dt (errors {errors:?})", slopes[2]);
+    let implicit = error(FiberScheme::Implicit, 0.5);
+    eprintln!("implicit at 0.5x: {implicit:.3e}");
+    assert!(errors[0] < 0.25 * implicit, "sbdf2 {} against implicit {implicit} at 0.5x", errors[0]);
 }
 
 /// The adaptive step (`activefiber_engine::AdaptiveConfig`) on the dense coil that blows up at

@@ -28,6 +28,8 @@ pub enum FiberError {
     TooFewPointsIn { fiber: usize, n: usize },
     #[error("X: {len} coordinates do not match {fibers} fibers of {points} points in all; expected shape ({points}, 3)")]
     ChainLayout { len: usize, points: usize, fibers: usize },
+    #[error("fiber scheme history: {len} values do not match {points} points; expected 6 × {points} + 1 (the last increment, the last velocity, the last step)")]
+    HistoryLayout { len: usize, points: usize },
     #[error("random walk: radius = {radius} is not allowed for ds = {ds}; expected radius > 4 ds")]
     SphereTooSmall { radius: f64, ds: f64 },
 }

@@ -47,6 +47,7 @@ mod implicit;
 mod mechanics;
 mod relax;
 mod rng;
+mod sbdf2;
 mod stability;
 mod walk;
 
@@ -57,7 +58,8 @@ pub use implicit::{ImplicitStep, LocalMobility};
 pub use mechanics::{Energy, FiberMechanics, FiberParams};
 pub use relax::{min_nonneighbour_distance, RelaxOptions, RelaxReport, Relaxer};
 pub use rng::SplitMix64;
-pub use stability::{euler_time_step_limit, time_step_limit, EulerLimit, FiberScheme, BKP6_BEND, BKP6_STRETCH, IMPLICIT_BEND, IMPLICIT_STRETCH};
+pub use sbdf2::Sbdf2Step;
+pub use stability::{euler_time_step_limit, time_step_limit, EulerLimit, FiberScheme, BKP6_BEND, BKP6_STRETCH, IMPLICIT_BEND, IMPLICIT_STRETCH, SBDF2_BEND, SBDF2_STRETCH};
 pub use walk::{random_walk, random_walks, START_BALL};
 
 /// Number of points handled by one rayon task. Fixed, so partitions (and every reduction) are

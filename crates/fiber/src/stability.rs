@@ -44,6 +44,16 @@ pub enum FiberScheme {
     Explicit,
     /// The linearly implicit step in the fiber's own elastic force ([`crate::ImplicitStep`]).
     Implicit,
+    /// Its second-order form: SBDF2 on the same local operator, the rest extrapolated
+    /// ([`crate::Sbdf2Step`]).
+    Sbdf2,
+}
+
+impl FiberScheme {
+    /// Whether the scheme solves with the local mobility model (every scheme but forward Euler).
+    pub fn is_implicit(self) -> bool {
+        self != FiberScheme::Explicit
+    }
 }
 
 /// Stretching constant of the implicit step's limit `Δt < C h²/K` (6-point kernel), 8× the
@@ -59,11 +69,22 @@ pub const IMPLICIT_STRETCH: f64 = 400.0;
 /// bending energy is quadratic, so the step treats it exactly; no larger factor was searched).
 pub const IMPLICIT_BEND: f64 = 30.0 * BKP6_BEND;
 
+/// Stretching constant of the SBDF2 step's limit `Δt < C h²/K`, 4× the explicit one. Its linear
+/// stability is narrower than the first-order step's (true over local mobility below 4/3 instead
+/// of 2, `crate::Sbdf2Step`): the dense coil of `crates/engine/tests/time_step_limit.rs` relaxes
+/// at 3× and 5× the explicit limit and its stretch grows at 8× and 10× (the first-order step
+/// holds it at 30×). Not yet measured in the paper's sphere scene.
+pub const SBDF2_STRETCH: f64 = 4.0 * BKP6_STRETCH;
+/// Bending constant of the SBDF2 step's limit `Δt < C h⁴/E`: the implicit step's (the bending
+/// energy is quadratic, so both treat it through the same exact Hessian).
+pub const SBDF2_BEND: f64 = IMPLICIT_BEND;
+
 /// The 6-point-kernel limits of `scheme` for grid spacing `h` and moduli `K`, `E`.
 pub fn time_step_limit(h: f64, k: f64, e: f64, scheme: FiberScheme) -> EulerLimit {
     let (c_k, c_e) = match scheme {
         FiberScheme::Explicit => (BKP6_STRETCH, BKP6_BEND),
         FiberScheme::Implicit => (IMPLICIT_STRETCH, IMPLICIT_BEND),
+        FiberScheme::Sbdf2 => (SBDF2_STRETCH, SBDF2_BEND),
     };
     let lim = |c: f64, modulus: f64| if modulus > 0.0 { c / modulus } else { f64::INFINITY };
     EulerLimit { stretching: lim(c_k * h * h, k), bending: lim(c_e * h.powi(4), e) }

@@ -252,7 +252,8 @@ pub fn fiber_scheme(name: &str) -> PyResult<fiber::FiberScheme> {
     match name {
         "explicit" => Ok(fiber::FiberScheme::Explicit),
         "implicit" => Ok(fiber::FiberScheme::Implicit),
-        other => Err(PyValueError::new_err(format!("time.fiber_scheme = {other:?} is not allowed; expected \"explicit\" or \"implicit\""))),
+        "sbdf2" => Ok(fiber::FiberScheme::Sbdf2),
+        other => Err(PyValueError::new_err(format!("time.fiber_scheme = {other:?} is not allowed; expected \"explicit\", \"implicit\" or \"sbdf2\""))),
     }
 }
 

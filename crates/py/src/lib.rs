@@ -28,7 +28,7 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_MARKER_SPACING_H", activefiber_sphere::MAX_SPACING_H)?;
     m.add("DEFAULT_MARKER_INSET_H", activefiber_sphere::DEFAULT_INSET_H)?;
     // the fiber's limits dt < C_K h²/K and dt < C_E h⁴/E (6-point kernel), per scheme
-    m.add("FIBER_DT_CONSTANTS", [("explicit", (activefiber_fiber::BKP6_STRETCH, activefiber_fiber::BKP6_BEND)), ("implicit", (activefiber_fiber::IMPLICIT_STRETCH, activefiber_fiber::IMPLICIT_BEND))].into_iter().collect::<std::collections::HashMap<_, _>>())?;
+    m.add("FIBER_DT_CONSTANTS", [("explicit", (activefiber_fiber::BKP6_STRETCH, activefiber_fiber::BKP6_BEND)), ("implicit", (activefiber_fiber::IMPLICIT_STRETCH, activefiber_fiber::IMPLICIT_BEND)), ("sbdf2", (activefiber_fiber::SBDF2_STRETCH, activefiber_fiber::SBDF2_BEND))].into_iter().collect::<std::collections::HashMap<_, _>>())?;
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;
