@@ -329,3 +329,24 @@ fn the_adaptive_step_holds_the_coil_at_three_times_the_limit_that_blows_it_up() 
     assert!(matches!(err, EngineError::Blowup { field: "fiber", .. }), "{err}");
     assert!(forced > 0, "the steps over the tolerance before the blow-up are counted");
 }
+
+/// SBDF2's history is state: a stepper restored at step 5 from the points and the carried state
+/// continues bitwise as the uninterrupted one; restored without the carried state it restarts
+/// with the first-order step and differs.
+#[test]
+fn sbdf2_resumes_bitwise_from_its_carried_history() {
+    let (k, e, ds_over_h, segments) = (1.0, 1e-4, 0.5, 100);
+    let (mut full, _) = stepper(FiberScheme::Sbdf2, coil, 2.0, k, e, ds_over_h, segments);
+    full.run(5).unwrap();
+    let (x5, carried) = (full.fiber_points().unwrap().to_vec(), full.carried_state());
+    assert_eq!(carried.len(), 6 * (segments + 1) + 1, "increment, velocity and step of the history");
+    full.run(5).unwrap();
+    let resumed = |carried: Option<&[f64]>| {
+        let (mut st, _) = stepper(FiberScheme::Sbdf2, coil, 2.0, k, e, ds_over_h, segments);
+        st.set_state(5, 5.0 * st.dt(), None, Some(&x5), None, carried).unwrap();
+        st.run(5).unwrap();
+        st.fiber_points().unwrap().to_vec()
+    };
+    assert_eq!(resumed(Some(&carried)), full.fiber_points().unwrap());
+    assert_ne!(resumed(None), full.fiber_points().unwrap());
+}
