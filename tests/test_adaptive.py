@@ -92,10 +92,10 @@ def test_an_adaptive_run_resumes_bitwise_at_its_level(warm, scheme):
     # with SBDF2 the carried state holds its history too, restarted at every change of level
     cfl, _, tmp = warm
     kw = dict(adaptive=True, adaptive_levels=3, cfl=cfl / 2, fiber_scheme=scheme)
-    full = Simulation(scene(tmp, "full.h5", **kw), cache_dir=tmp / "cache").run()
-    part = tmp / "part.h5"
-    Simulation(scene(tmp, "part.h5", **kw), cache_dir=tmp / "cache").run(until=5)
-    Simulation(scene(tmp, "part.h5", **kw), resume=True, cache_dir=tmp / "cache").run()
+    full = Simulation(scene(tmp, f"full-{scheme}.h5", **kw), cache_dir=tmp / "cache").run()
+    part = tmp / f"part-{scheme}.h5"
+    Simulation(scene(tmp, part.name, **kw), cache_dir=tmp / "cache").run(until=5)
+    Simulation(scene(tmp, part.name, **kw), resume=True, cache_dir=tmp / "cache").run()
     with open_run(full) as a, open_run(part) as b:
         np.testing.assert_array_equal(a.steps, b.steps)
         np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
