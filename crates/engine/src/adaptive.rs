@@ -104,6 +104,8 @@ pub(crate) struct Controller {
     pub x: Vec<f64>,
     pub tracers: Vec<f64>,
     pub carried: Vec<f64>,
+    /// The fiber scheme's history ([`crate::Fiber::history_into`]; empty for one-step schemes).
+    pub fiber_history: Vec<f64>,
     /// Substeps accepted, rejected, and accepted over a tolerance at the smallest step since
     /// the last take.
     pub accepted: u64,
@@ -116,7 +118,7 @@ pub(crate) struct Controller {
 impl Controller {
     pub fn new(cfg: AdaptiveConfig, dt_max: f64) -> Result<Self, EngineError> {
         cfg.validate()?;
-        Ok(Controller { cfg, dt_max, level: 0, calm: 0, q: Vec::new(), x: Vec::new(), tracers: Vec::new(), carried: Vec::new(), accepted: 0, rejected: 0, forced: 0, dt_min_used: f64::INFINITY })
+        Ok(Controller { cfg, dt_max, level: 0, calm: 0, q: Vec::new(), x: Vec::new(), tracers: Vec::new(), carried: Vec::new(), fiber_history: Vec::new(), accepted: 0, rejected: 0, forced: 0, dt_min_used: f64::INFINITY })
     }
 
     pub fn dt(&self) -> f64 {

@@ -31,7 +31,7 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MARKER_SETS", activefiber_sphere::MarkerSet::NAMES.to_vec())?;
     m.add("DEFAULT_MARKERS", activefiber_sphere::MarkerSet::default().name())?;
     // the fiber's limits dt < C_K h²/K and dt < C_E h⁴/E (6-point kernel), per scheme
-    m.add("FIBER_DT_CONSTANTS", [("explicit", (activefiber_fiber::BKP6_STRETCH, activefiber_fiber::BKP6_BEND)), ("implicit", (activefiber_fiber::IMPLICIT_STRETCH, activefiber_fiber::IMPLICIT_BEND))].into_iter().collect::<std::collections::HashMap<_, _>>())?;
+    m.add("FIBER_DT_CONSTANTS", [("explicit", (activefiber_fiber::BKP6_STRETCH, activefiber_fiber::BKP6_BEND)), ("implicit", (activefiber_fiber::IMPLICIT_STRETCH, activefiber_fiber::IMPLICIT_BEND)), ("sbdf2", (activefiber_fiber::SBDF2_STRETCH, activefiber_fiber::SBDF2_BEND))].into_iter().collect::<std::collections::HashMap<_, _>>())?;
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;

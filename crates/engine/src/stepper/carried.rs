@@ -3,8 +3,9 @@
 //!
 //! What is carried follows from the force path chosen when the stepper is composed
 //! ([`ForcePath`]): the periodic active force spectra (formed by the last Q solve), or with the
-//! constraint stress the last face velocity (the fixed point's start); with an adaptive step
-//! also the controller's level and calm count. Each piece has a name of [`CARRIED_STATE`], and a
+//! constraint stress the last face velocity (the fixed point's start); with a multistep fiber
+//! scheme (`sbdf2`) its history; with an adaptive step also the controller's level and calm
+//! count. Each piece has a name of [`CARRIED_STATE`], and a
 //! checkpoint stores each as its own dataset.
 
 use super::{ForcePath, Stepper};
@@ -14,9 +15,10 @@ use activefiber_grid::Complex;
 
 /// The names of the pieces of state a step may carry, in the order
 /// [`Stepper::carried_state`] lists them.
-pub const CARRIED_STATE: [&str; 3] = [ACTIVE_FORCE_SPECTRA, VELOCITY, ADAPTIVE_STEP];
+pub const CARRIED_STATE: [&str; 4] = [ACTIVE_FORCE_SPECTRA, VELOCITY, FIBER_HISTORY, ADAPTIVE_STEP];
 const ACTIVE_FORCE_SPECTRA: &str = "active_force_spectra";
 const VELOCITY: &str = "velocity";
+const FIBER_HISTORY: &str = "fiber_history";
 const ADAPTIVE_STEP: &str = "adaptive_step";
 
 impl Stepper {
@@ -29,15 +31,25 @@ impl Stepper {
         }
     }
 
+    /// The name of the fiber scheme's history piece, if the scheme carries one.
+    fn fiber_history_name(&self) -> Option<&'static str> {
+        self.fiber.as_ref().filter(|f| f.history_len() > 0).map(|_| FIBER_HISTORY)
+    }
+
     /// The pieces of carried state this scene has, by name ([`CARRIED_STATE`]): the active force
     /// spectra as `(re, im)` pairs of the three components in turn, or the last face velocity;
-    /// then, with an adaptive step, the controller's `[level, calm]`. Empty when the scene
-    /// carries nothing.
+    /// the fiber scheme's history ([`crate::Fiber::history_into`]); then, with an adaptive step,
+    /// the controller's `[level, calm]`. Empty when the scene carries nothing.
     pub fn carried_state(&self) -> Vec<(&'static str, Vec<f64>)> {
         let mut out = Vec::new();
         if let Some(name) = self.physics_carried_name() {
             let mut values = Vec::new();
             self.physics_carried_into(&mut values);
+            out.push((name, values));
+        }
+        if let (Some(name), Some(f)) = (self.fiber_history_name(), &self.fiber) {
+            let mut values = Vec::new();
+            f.history_into(&mut values);
             out.push((name, values));
         }
         if let Some(c) = &self.adaptive {
@@ -108,11 +120,17 @@ impl Stepper {
             }
         }
         // every check before anything is changed
-        let (physics, control) = match carried {
-            None => (None, None),
-            Some(pieces) => (self.carried_piece(pieces, self.physics_carried_name(), self.physics_carried_len())?, self.carried_piece(pieces, self.adaptive.as_ref().map(|_| ADAPTIVE_STEP), 2)?),
+        let history_len = self.fiber.as_ref().map_or(0, |f| f.history_len());
+        let (physics, history, control) = match carried {
+            None => (None, None, None),
+            Some(pieces) => (
+                self.carried_piece(pieces, self.physics_carried_name(), self.physics_carried_len())?,
+                self.carried_piece(pieces, self.fiber_history_name(), history_len)?,
+                self.carried_piece(pieces, self.adaptive.as_ref().map(|_| ADAPTIVE_STEP), 2)?,
+            ),
         };
-        if let Some((name, _)) = carried.into_iter().flatten().find(|(name, _)| Some(*name) != self.physics_carried_name() && !(*name == ADAPTIVE_STEP && self.adaptive.is_some())) {
+        let carried_here = [self.physics_carried_name(), self.fiber_history_name(), self.adaptive.as_ref().map(|_| ADAPTIVE_STEP)];
+        if let Some((name, _)) = carried.into_iter().flatten().find(|(name, _)| !carried_here.contains(&Some(*name))) {
             return Err(EngineError::Parameter { name: "carried", value: format!("a piece named {name:?}"), allowed: "only the pieces this scene carries (Stepper::carried_state)" });
         }
         if let Some(s) = &self.suspension {
@@ -141,6 +159,10 @@ impl Stepper {
         }
         self.step = step;
         self.time = time;
+        if let Some(f) = self.fiber.as_mut() {
+            // without a history the scheme restarts with its first-order step
+            f.set_history(history)?;
+        }
         self.restore_physics_carried(physics)?;
         self.refresh()
     }

@@ -49,6 +49,8 @@ impl Stepper {
         }
         if let Some(f) = &self.fiber {
             ctl.x.clone_from(&f.mover.x);
+            ctl.fiber_history.clear();
+            f.history_into(&mut ctl.fiber_history);
         }
         if let Some(t) = &self.tracers {
             ctl.tracers.clone_from(&t.x);
@@ -63,6 +65,7 @@ impl Stepper {
         }
         if let Some(f) = self.fiber.as_mut() {
             f.mover.x.copy_from_slice(&ctl.x);
+            f.set_history(Some(&ctl.fiber_history))?;
         }
         if let Some(t) = self.tracers.as_mut() {
             t.x.copy_from_slice(&ctl.tracers);
