@@ -2,14 +2,17 @@
 as JSON, what a user would see: the time values, and at the last time each block's type, sizes,
 bounds and cell arrays, the cell values nearest to given points, and the fiber's points.
 
-    pvpython --force-offscreen-rendering paraview_probe.py FILE.xdmf {xdmf3,legacy} 'x,y,z;x,y,z'
+    pvpython --force-offscreen-rendering paraview_probe.py FILE.xdmf {xdmf3,legacy,default} 'x,y,z;x,y,z'
+
+``default`` is the reader ParaView picks for the file itself (``OpenDataFile``), as a user's
+script or the File > Open dialog does.
 """
 
 import json
 import sys
 
 from paraview import servermanager
-from paraview.simple import XDMFReader, Xdmf3ReaderS
+from paraview.simple import OpenDataFile, XDMFReader, Xdmf3ReaderS
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkFiltersCore import vtkCellCenters
 
@@ -29,7 +32,10 @@ def leaves(block, name=""):
 
 
 def main(path, reader, targets):
-    source = Xdmf3ReaderS(FileName=[path]) if reader == "xdmf3" else XDMFReader(FileNames=[path])
+    if reader == "default":
+        source = OpenDataFile(path)
+    else:
+        source = Xdmf3ReaderS(FileName=[path]) if reader == "xdmf3" else XDMFReader(FileNames=[path])
     source.UpdatePipelineInformation()
     times = list(source.TimestepValues)
     source.UpdatePipeline(times[-1])

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from activefiber import Scene, Simulation, open_run
+from activefiber.xdmf import path_to_open
 
 PROBE = Path(__file__).with_name("paraview_probe.py")
 PVPYTHON = shutil.which("pvpython")
@@ -33,11 +34,16 @@ def tiny_run(tmp_path, fields):
     return Simulation(Scene.from_dict(d, name="quickstart"), cache_dir=tmp_path / "cache").run()
 
 
-def probe(path, reader, cells):
+def run_probe(name, reader, cells, cwd=None):
+    """Run the probe on the sidecar named ``name`` (as given to ParaView) from folder ``cwd``."""
     assert PVPYTHON, "pvpython not found although CI is set: .ci/run installs python3-paraview"
     targets = ";".join(",".join(f"{v:.17g}" for v in c) for c in cells)
-    out = subprocess.run([PVPYTHON, "--force-offscreen-rendering", str(PROBE), str(path.with_suffix(".xdmf")),
-                          reader, targets], capture_output=True, text=True, timeout=300)
+    return subprocess.run([PVPYTHON, "--force-offscreen-rendering", str(PROBE), str(name), reader, targets],
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def probe(path, reader, cells, name=None, cwd=None):
+    out = run_probe(name or path.with_suffix(".xdmf"), reader, cells, cwd)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     line = next(l for l in out.stdout.splitlines() if l.startswith("PROBE "))
     return json.loads(line[len("PROBE "):])
@@ -91,3 +97,24 @@ def test_several_fibers_show_as_one_polyline_each(tmp_path, reader):
         fiber = seen["blocks"]["fiber"]
         assert fiber["cell_points"] == [list(range(a, b)) for a, b in zip(o[:-1], o[1:])]
         np.testing.assert_allclose(fiber["xyz"], run.fiber[-1], atol=1e-12)
+
+
+def test_run_opens_from_its_own_folder_by_the_printed_path_and_bare_name_fails_as_documented(tmp_path):
+    """A user in the run's folder: the path the CLI prints (``path_to_open``) and ``./RUN.xdmf``
+    open with ParaView's default reader and show the run's last fiber and tracers; the legacy
+    reader opens the bare name too. The bare name with the default reader aborts, joining the
+    names as docs/output.md says; if this part fails, ParaView fixed it and the note can go."""
+    path = tiny_run(tmp_path, "midplane")
+    bare = path.with_suffix(".xdmf").name
+    printed = path_to_open(path)
+    assert printed.is_absolute() and printed == (tmp_path / bare).resolve()
+    with open_run(path) as run:
+        fiber, tracers, times = run.fiber[-1], run.tracers[-1], run.times
+    for name, reader in ((printed, "default"), (f"./{bare}", "default"), (bare, "legacy")):
+        seen = probe(path, reader, [[0.0, 0.0, 0.0]], name=name, cwd=tmp_path)
+        np.testing.assert_allclose(seen["times"], times, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(seen["blocks"]["fiber"]["xyz"], fiber, atol=1e-12)
+        np.testing.assert_allclose(seen["blocks"]["tracers"]["xyz"], tracers, atol=1e-12)
+    out = run_probe(bare, "default", [[0.0, 0.0, 0.0]], cwd=tmp_path)
+    assert out.returncode != 0
+    assert f"{bare}{path.with_suffix('.view').name}" in out.stdout + out.stderr

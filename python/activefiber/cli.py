@@ -86,6 +86,7 @@ def _cmd_run(args) -> int:
     from .output import OutputExistsError
     from .scene import Scene
     from .simulation import Simulation
+    from .xdmf import path_to_open
 
     if args.threads:
         try:
@@ -124,7 +125,7 @@ def _cmd_run(args) -> int:
                   file=sys.stderr)
         return 130
     print(f"activefiber: done in {time.perf_counter() - t0:.1f} s. Output: {path} (open it with "
-          f"activefiber.open_run({str(path)!r}) or in ParaView via {path.with_suffix('.xdmf')})", file=sys.stderr)
+          f"activefiber.open_run({str(path)!r}) or in ParaView via {path_to_open(path)})", file=sys.stderr)
     return 0
 
 

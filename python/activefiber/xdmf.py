@@ -25,6 +25,16 @@ virtual datasets, which ParaView 5.11's HDF5 reads. While a run is being written
 locking keeps other programs from opening the run file (set ``HDF5_USE_FILE_LOCKING=FALSE`` to
 look at a run in progress).
 
+Why the CLI prints the sidecar's absolute path (:func:`path_to_open`): ParaView 5.11's default
+reader (Xdmf3, which ``OpenDataFile`` picks) finds the HDF5 files an XDMF names relative to the
+XDMF's folder, but takes a bare file name (``OpenDataFile("quickstart.xdmf")`` from the run's
+own folder) for its folder, joins ``quickstart.xdmfquickstart.view`` and aborts. Every relative
+form of the data reference fails the same way (``./quickstart.view`` becomes
+``quickstart.xdmf./quickstart.view``); only an absolute reference survives, and that would break
+a run folder that is moved or copied. So the references stay relative and the path to open is
+given with its folder (``./quickstart.xdmf`` or absolute both work, as does the legacy reader
+with a bare name).
+
 Run files written before node coordinates were stored get the lattice description (with the
 transposition above) so they still open.
 """
@@ -125,6 +135,13 @@ def write_view(h5_path, series: dict, frames: int, fiber_offsets=None) -> Path:
                 v.create_dataset(f"{name}_connectivity", data=np.arange(shape[1], dtype=np.int64)[None, :])
     tmp.replace(out)
     return out
+
+
+def path_to_open(h5_path) -> Path:
+    """The absolute path of the XDMF sidecar of the run file ``h5_path``: the name to give
+    ParaView. A bare file name would abort ParaView's default (Xdmf3) reader (see the module's
+    docstring); a name with its folder opens in both readers from any working directory."""
+    return Path(h5_path).with_suffix(".xdmf").resolve()
 
 
 def write_xdmf(h5_path, scene, times, fiber_points: int = 0, tracer_points: int = 0, nodes: bool = True,
