@@ -1,5 +1,9 @@
 # Type stub of the Rust extension module (crates/py). Keep in step with the #[pyfunction]s and
 # #[pyclass]es registered in crates/py/src/lib.rs; tests/test_engine_stub.py checks the names.
+"""The compiled Rust engine (crate ``crates/py``): grids and solvers, kernels, the fiber's
+mechanics, the closure evaluator and the time step. Lengths are in units of the sphere radius R;
+arrays are float64 and C-contiguous, fields ``[x][y][z]``. The Python modules wrap it with
+argument checks and documented units; every long call releases the GIL."""
 from typing import Any, Sequence
 
 import numpy as np
@@ -15,6 +19,8 @@ def set_num_threads(n: int) -> None: ...
 def get_num_threads() -> int: ...
 
 class PeriodicGrid:
+    """Periodic MAC box of ``n``³ cells of side ``length`` [R] with its FFT Stokes and Helmholtz
+    solvers; the checked Python front is :class:`activefiber.grid.PeriodicGrid`."""
     def __init__(self, n: int, length: float) -> None: ...
     @property
     def n(self) -> int: ...
@@ -27,6 +33,10 @@ class PeriodicGrid:
     def solve_helmholtz(self, g: np.ndarray, kappa: float) -> np.ndarray: ...
 
 class SphereDomain:
+    """The unit-sphere confinement inside a periodic box: boundary markers every
+    ``marker_spacing`` [R], ``inset`` [R] inside the surface, and the Cholesky factors of the
+    Schur complements (cached under ``cache_dir``) for no-slip Stokes and Dirichlet Helmholtz
+    solves; front: :class:`activefiber.grid.SphereDomain`."""
     def __init__(self, grid: PeriodicGrid, radius: float, marker_spacing: float, inset: float, kernel: str, tikhonov: float, cache_dir: str | None) -> None: ...
     @property
     def markers(self) -> np.ndarray: ...
@@ -41,6 +51,9 @@ class SphereDomain:
     def solve_helmholtz(self, g: np.ndarray, kappa: float, boundary_values: np.ndarray) -> np.ndarray: ...
 
 class Spreader:
+    """Spreading of point values onto grid values of ``kind`` (centres or faces) and
+    interpolation back, with the regularized delta ``kernel``; front:
+    :class:`activefiber.ib.Spreader`."""
     def __init__(self, grid: PeriodicGrid, kind: str, kernel: str) -> None: ...
     @property
     def kind(self) -> str: ...
@@ -67,9 +80,14 @@ def fiber_relax(x: np.ndarray, q_mid: np.ndarray | None, e: float, k: float, bet
 def fiber_min_nonneighbour_distance(x: np.ndarray, cutoff: float, offsets: Sequence[int] | None = None) -> float | None: ...
 def fiber_dt_limit(h: float, k: float, e: float, scheme: str = "explicit") -> tuple[float, float]: ...
 class FiberMechanics:
+    """The discrete fiber's forces for fixed moduli: stretching ``k``, bending ``e``, the
+    fiber-suspension coupling ``beta`` and the segment length ``ds`` [R], without allocation
+    per call (``forces_into``)."""
     def __init__(self, e: float, k: float, beta: float, ds: float) -> None: ...
     def forces_into(self, x: np.ndarray, q_mid: np.ndarray | None, out: np.ndarray) -> tuple[float, float, float]: ...
 class BinghamClosure:
+    """The Bingham closure evaluator from the fitted piecewise-Chebyshev table (``r_breaks``,
+    ``s_breaks``, ``coeffs``); front: :mod:`activefiber.closure`."""
     def __init__(self, r_breaks: np.ndarray, s_breaks: np.ndarray, coeffs: np.ndarray, tolerance: float) -> None: ...
     def degree(self) -> int: ...
     def contract(self, q: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, int]: ...
@@ -78,6 +96,9 @@ class BinghamClosure:
     def fourth_moment_tensors(self, q: np.ndarray) -> tuple[np.ndarray, int]: ...
 
 class Stepper:
+    """The time step of a validated scene: built from the scene and the initial Q (6, n, n, n),
+    fiber (N, 3) [R] and tracers (M, 3) [R]; ``run(steps)`` advances it with the GIL released.
+    Driven by :class:`activefiber.simulation.Simulation`."""
     def __init__(self, scene: Any, q0: np.ndarray | None = None, fiber: np.ndarray | None = None,
                  tracers: np.ndarray | None = None, closure: BinghamClosure | None = None, *,
                  r_h: float | None = None, cache_dir: str | None = None,

@@ -53,6 +53,14 @@ from ._analysis_sections import (  # noqa: F401
     section_points,
 )
 
+__all__ = [
+    "EXACT_MAX_POINTS", "DEFAULT_SAMPLED_PAIRS", "DEFAULT_NEMATIC_RADIUS",
+    "displacement_correlation", "displacement_correlation_lags",
+    "fiber_nematic", "fiber_nematic_series", "suspension_order", "suspension_order_series",
+    "persistence_length", "persistence_length_series", "split_fibers",
+    "cell_centers", "cross_section", "disk_mask", "near_plane", "section_points",
+]
+
 # Largest number of points for which method="auto" sums over every pair.
 EXACT_MAX_POINTS = 10_000
 # Pairs drawn by the sampled estimator unless told otherwise.

@@ -113,6 +113,8 @@ def conformation_image(X, radius: float = 1.0, title: str = "", size: int = 480,
 
 
 def conformation(run, outdir: Path, report: Report) -> None:
+    """Draw the fiber of ``run`` (an open :class:`~activefiber.output.Run`) at its first, middle
+    and last frames into ``outdir`` (PNG and ``.npz`` of the points [R]), noted in ``report``."""
     x = run.fiber
     idx = sorted({0, len(x) // 2, len(x) - 1})
     fig = _figure(3.0 * len(idx), 3.2)
@@ -138,6 +140,9 @@ def displacement_map(run, which: str, lag: int, origin: int = 0, half_width: flo
 
 
 def displacement(run, which: str, outdir: Path, report: Report) -> dict:
+    """Draw the displacement map near z = 0 and the correlation ``C(r)`` of ``which``
+    (``"fiber"`` or ``"tracers"``) over the run's longest lag into ``outdir`` (PNG and
+    ``.npz``), noted in ``report``; returns the correlation (``runs.displacement_correlation``)."""
     corr = runs.displacement_correlation(run, which=which)
     lag = int(corr["lags"][-1])
     dmap = displacement_map(run, which, lag)
@@ -225,6 +230,8 @@ def _series(items, key: str, ylabel: str, title: str, outdir: Path, name: str, r
 
 
 def correlation_compare(items, outdir: Path, report: Report) -> None:
+    """Draw the last-lag ``C(r)`` of several runs on one axis into ``outdir``; ``items`` holds
+    ``(run, which, correlation)`` triples as :func:`displacement` returns them."""
     fig = _figure(5.5, 3.8)
     ax = fig.add_subplot(1, 1, 1)
     numbers = {"runs": np.array([r.path.stem for r, _, _ in items]),

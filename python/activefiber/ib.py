@@ -93,10 +93,12 @@ class Spreader:
 
     @property
     def kind(self) -> str:
+        """Where the grid values live: one of ``KINDS``."""
         return self._core.kind
 
     @property
     def kernel(self) -> str:
+        """Name of the regularized delta kernel."""
         return self._core.kernel
 
     def __len__(self) -> int:

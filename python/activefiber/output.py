@@ -319,6 +319,7 @@ class RunWriter:
     # ---- frames -----------------------------------------------------------------------------
     @property
     def frames(self) -> int:
+        """Number of frames written so far."""
         return int(self.f["frames/step"].shape[0])
 
     @property
@@ -377,6 +378,7 @@ class RunWriter:
         self.f.flush()
 
     def close(self):
+        """Close the file if it is still open."""
         if self.f.id.valid:
             self.f.close()
 
@@ -412,12 +414,14 @@ class Run:
 
     @property
     def scene(self):
+        """The run's :class:`~activefiber.scene.Scene`, as stored in the file (its TOML text)."""
         from .scene import Scene
 
         return Scene.from_toml(self.f.attrs["scene"])
 
     @property
     def code_version(self) -> str:
+        """Version of activefiber that wrote the file."""
         return str(self.f.attrs["code_version"])
 
     def _read(self, name):
@@ -425,6 +429,8 @@ class Run:
 
     @property
     def fiber(self):
+        """The fiber points of every complete frame, ``(frames, N, 3)`` float64 [R] (all
+        fibers' points in one array, split by :attr:`fiber_offsets`), or None without a fiber."""
         return self._read("fiber/X")
 
     @property
@@ -439,18 +445,35 @@ class Run:
 
     @property
     def tracers(self):
+        """The tracer positions of every complete frame, ``(frames, M, 3)`` float64 [R], or None
+        without tracers."""
         return self._read("tracers/X")
 
     def field(self, name):
+        """The stored field ``name`` of every complete frame, or None if not stored.
+
+        Parameters
+        ----------
+        name : str
+            ``"Q"`` ``(frames, 6, n, n, n)`` (order ``xx, xy, xz, yy, yz, zz``, dimensionless),
+            ``"u"`` ``(frames, 3, n, n, n)`` [R per time unit], or their z = 0 sections
+            ``"Q_mid"``, ``"u_mid"`` (last axis dropped); see :meth:`names` ``("fields")``.
+        """
         return self._read(f"fields/{name}")
 
     def diagnostic(self, name):
+        """The per-frame diagnostic ``name``, ``(frames,)``, or None if the file has none of
+        that name (``names("diagnostics")`` lists them; ``docs/output.md`` their units)."""
         return self._read(f"diagnostics/{name}")
 
     def timing(self, name):
+        """Seconds spent in the step phase ``name`` since the previous frame, ``(frames,)``, or
+        None (``names("timings")`` lists the phases)."""
         return self._read(f"timings/{name}")
 
     def names(self, group):
+        """Sorted dataset names in the file's group ``group`` (``"fields"``, ``"diagnostics"``,
+        ``"timings"``); empty if the group is absent."""
         return sorted(self.f[group]) if group in self.f else []
 
     def to_xarray(self, fields: bool = True):
@@ -495,6 +518,7 @@ class Run:
         return xr.Dataset(data, coords={k: v for k, v in coords.items() if k in used or isinstance(v, tuple)}, attrs=attrs)
 
     def close(self):
+        """Close the file (also done on leaving a ``with`` block)."""
         self.f.close()
 
     def __enter__(self):
@@ -505,7 +529,18 @@ class Run:
 
 
 def open_run(path) -> Run:
-    """Open a run file for reading, also while it is being written or after a crash."""
+    """Open a run file for reading, also while it is being written or after a crash.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The run file (``.h5``) written by :class:`~activefiber.simulation.Simulation`.
+
+    Returns
+    -------
+    Run
+        Its complete frames; use as a context manager or call ``close()``.
+    """
     return Run(path)
 
 

@@ -77,6 +77,7 @@ class Domain:
 
     @property
     def h(self) -> float:
+        """Grid spacing ``length / n`` [R]."""
         return self.length / self.n
 
 
@@ -186,6 +187,8 @@ class Time:
     max_dstretch: float = _spec(0.001, "> 0", _positive)
 
     def total_steps(self) -> int:
+        """Number of steps the run takes: ``round(t_end / dt)`` (at least 1) when ``t_end`` is
+        set, else ``steps``."""
         return max(1, round(self.t_end / self.dt)) if self.t_end > 0 else self.steps
 
 
@@ -242,7 +245,17 @@ class Scene:
     # ---- construction -------------------------------------------------------------------
     @classmethod
     def from_dict(cls, data: dict[str, Any], name: str | None = None) -> "Scene":
-        """Build and validate a scene from nested mappings; raise SceneError listing every problem."""
+        """Build and validate a scene from nested mappings; raise SceneError listing every problem.
+
+        Parameters
+        ----------
+        data : dict
+            ``{section: {field: value}}`` for the sections ``domain``, ``suspension``, ``fiber``,
+            ``tracers``, ``time``, ``output`` (any omitted section or field takes its default;
+            fields, units and ranges in ``docs/scenes.md``), and optionally ``name``.
+        name : str, optional
+            The scene's name when ``data`` has none (default ``"custom"``).
+        """
         problems: list[tuple[str | None, Any, str]] = []
         data = dict(data)
         scene_name = data.pop("name", name or "custom")
@@ -280,7 +293,13 @@ class Scene:
 
     @classmethod
     def from_toml(cls, source: str | Path) -> "Scene":
-        """Read a scene from a TOML file path or TOML text."""
+        """Read a scene from a TOML file or TOML text.
+
+        Parameters
+        ----------
+        source : str or pathlib.Path
+            A path (a ``Path``, or a one-line string ending in ``.toml``) or the TOML text itself.
+        """
         text, name = _read_source(source)
         try:
             data = tomllib.loads(text)
@@ -301,7 +320,13 @@ class Scene:
 
     @classmethod
     def load(cls, spec: str | Path) -> "Scene":
-        """A built-in scene by name, or a TOML file."""
+        """A built-in scene by name, or a TOML file.
+
+        Parameters
+        ----------
+        spec : str or pathlib.Path
+            A name from :func:`builtin_names` or the path of a scene's TOML file.
+        """
         if isinstance(spec, str) and spec in builtin_names():
             return cls.builtin(spec)
         path = Path(spec)
@@ -311,6 +336,8 @@ class Scene:
         return cls.from_toml(path)
 
     def to_dict(self) -> dict[str, Any]:
+        """The scene as nested dicts, one per section plus ``name``: what :meth:`from_dict`
+        reads back and :meth:`to_toml` writes."""
         out: dict[str, Any] = {"name": self.name}
         for sname in SECTIONS:
             out[sname] = dataclasses.asdict(getattr(self, sname))

@@ -82,6 +82,8 @@ class Handler(ABC):
     at_end: bool = True
 
     def due(self, step: int, last: int) -> bool:
+        """Whether the handler acts after step ``step`` of a run of ``last`` steps: every
+        ``every`` steps, and at the last one if ``at_end``."""
         return step % self.every == 0 or (self.at_end and step == last)
 
     @abstractmethod
@@ -149,6 +151,7 @@ class Progress(Handler):
         self.stream.flush()
 
     def close(self):
+        """Close the terminal bar, if one is shown."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
@@ -345,13 +348,17 @@ class Simulation:
     # ---- state ------------------------------------------------------------------------------
     @property
     def step(self) -> int:
+        """Number of steps taken since the run began (a resumed run counts its earlier steps)."""
         return self.stepper.step
 
     @property
     def time(self) -> float:
+        """Simulated time reached, in the scene's time unit."""
         return self.stepper.time
 
     def state(self) -> dict:
+        """The exact state a checkpoint saves: ``q`` (6, n, n, n), ``fiber`` (N, 3) [R] and
+        ``tracers`` (M, 3) [R] where present, and ``carried``, the stepper's carried state."""
         out = {}
         for name, getter in (("q", self.stepper.q), ("fiber", self.stepper.fiber), ("tracers", self.stepper.tracers)):
             v = getter()
@@ -361,6 +368,8 @@ class Simulation:
         return out
 
     def write_frame(self):
+        """Append the current state to the run file as a frame (fiber, tracers, the scene's
+        stored fields, diagnostics and phase timings)."""
         st = self.stepper
         data = {}
         fiber, tracers, q = st.fiber(), st.tracers(), st.q()
@@ -423,6 +432,7 @@ class Simulation:
                    nodes="geometry" in self.writer.f, fiber_offsets=lay["static"].get("fiber_offsets"))
 
     def write_checkpoint(self):
+        """Save the exact state (:meth:`state`) to the run file and rewrite the XDMF sidecar."""
         self.writer.write_checkpoint(self.step, self.time, self.state())
         self.write_xdmf()
 
@@ -455,6 +465,7 @@ class Simulation:
         return self.path
 
     def close(self):
+        """Close the progress display and the run file, writing its XDMF sidecar last."""
         for h in self.handlers:
             if isinstance(h, Progress):
                 h.close()

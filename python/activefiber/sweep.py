@@ -49,6 +49,7 @@ class Point:
     values: dict
 
     def label(self) -> str:
+        """The point's parameter values as ``"field = value, ..."``."""
         return ", ".join(f"{k} = {v!r}" for k, v in self.values.items())
 
 
@@ -84,6 +85,8 @@ class Sweep:
 
     @classmethod
     def load(cls, path) -> "Sweep":
+        """Read a sweep file (TOML, ``docs/sweeps.md``); a relative ``base`` scene is found
+        beside it. Raises SceneError listing every problem."""
         path = Path(path)
         try:
             text = path.read_text()
@@ -94,6 +97,17 @@ class Sweep:
 
     @classmethod
     def from_dict(cls, data: dict, root=Path("."), source: str = "") -> "Sweep":
+        """Build and validate a sweep from the mapping of a sweep file.
+
+        Parameters
+        ----------
+        data : dict
+            The keys ``base``, ``mode``, ``parameters``, ``set`` (``docs/sweeps.md``).
+        root : pathlib.Path
+            Folder a relative ``base`` scene path is taken from.
+        source : str
+            The sweep file's text, kept with the runs' summary.
+        """
         problems: list = []
         unknown = set(data) - {"base", "mode", "parameters", "set"}
         for key in sorted(unknown):

@@ -66,9 +66,12 @@ class Table:
 
     @property
     def degree(self) -> int:
+        """Polynomial degree of each Chebyshev piece in r and in s."""
         return self.coeffs.shape[-1] - 1
 
     def save(self, path: Path) -> None:
+        """Write the table to ``path`` (a compressed ``.npz`` with its format version and the
+        fit's metadata), the format :meth:`load` reads."""
         np.savez_compressed(
             path,
             format_version=np.array(FORMAT_VERSION),
@@ -80,6 +83,8 @@ class Table:
 
     @classmethod
     def load(cls, path: Path = DATA_FILE) -> "Table":
+        """Read a table written by :meth:`save`; by default the one shipped with the package.
+        Raises ValueError for another format version."""
         with np.load(path) as f:
             version = int(f["format_version"])
             if version != FORMAT_VERSION:
