@@ -129,8 +129,25 @@ def test_displacement_correlation_rejects_bad_arguments():
         an.displacement_correlation(x, x, [1.0, 0.5])
     with pytest.raises(ValueError, match="method"):
         an.displacement_correlation(x, x, 5, method="fast")
-    r, c = an.displacement_correlation(x, x, 5)  # no motion: C undefined
-    assert len(r) == 5 and np.isnan(c).all()
+    with pytest.raises(an.UndefinedStatisticError, match="X1 equals X0.*undefined"):  # no motion: 0/0
+        an.displacement_correlation(x, x, 5)
+    with pytest.raises(ValueError, match="X0: complex values are not allowed"):
+        an.displacement_correlation(x + 0j, x, 5)
+    bad = x.copy()
+    bad[3, 2] = np.inf
+    with pytest.raises(ValueError, match=r"X1: element \(3, 2\) is inf"):
+        an.displacement_correlation(x, bad, 5)
+    bad[3, 2] = 1e300  # finite, but d_i·d_j overflows
+    with pytest.raises(ValueError, match=r"X1: element \(3, 2\) is 1e\+300; expected coordinates of magnitude"):
+        an.displacement_correlation(x, bad, 5)
+
+
+def test_lags_skip_origins_without_motion():
+    x = random_walk(30)
+    moved = x + np.array([0.1, 0.0, 0.0])  # a rigid translation: C = 1 in every bin with pairs
+    frames = [x, x, moved]  # no motion from frame 0 to 1; translation from 1 to 2 and 0 to 2
+    _, c = an.displacement_correlation_lags(frames, [1], 5, origins=[0, 1])
+    assert np.nanmax(np.abs(c[0] - 1.0)) < 1e-12 and np.isfinite(c[0]).any()
 
 
 # ----------------------------------------------------------------------------- nematic order

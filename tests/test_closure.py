@@ -128,9 +128,9 @@ def test_nonsymmetric_non_finite_or_complex_input_raises_naming_the_tensor():
         closure.contract(q, a)
     bad = q.copy()
     bad[1, 0, 0] = np.nan
-    with pytest.raises(ValueError, match="Q: tensor 1 has a non-finite value"):
+    with pytest.raises(ValueError, match=r"Q: element \(1, 0, 0\) is nan; expected finite values"):
         closure.contract(bad, np.zeros_like(q))
-    with pytest.raises(ValueError, match="Q: tensor 1 has a non-finite value"):
+    with pytest.raises(ValueError, match=r"Q: element \(1, 0, 0\) is nan; expected finite values"):
         closure.fourth_moment(bad)
     with pytest.raises(ValueError, match="Q: complex values are not allowed"):
         closure.contract(q + 0j, np.zeros_like(q))
@@ -224,7 +224,7 @@ def test_contract_into_out_equals_allocating_call_and_checks_out():
 def test_empty_and_non_finite_input():
     assert closure.contract(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))).shape == (0, 3, 3)
     assert closure.fourth_moment(np.zeros((0, 3, 3))).shape == (0, 3, 3, 3, 3)
-    with pytest.raises(ValueError, match="Q: tensor 0 has a non-finite value"):
+    with pytest.raises(ValueError, match=r"Q: element \(0, 0\) is nan"):
         closure.fourth_moment(np.full((3, 3), np.nan))
 
 
@@ -247,3 +247,34 @@ def test_result_independent_of_thread_count():
         activefiber.set_num_threads(before)
     assert one[1] == two[1] == 4
     assert np.array_equal(one[0], two[0])
+
+
+def test_non_finite_and_out_of_domain_input_is_refused_at_every_entry_naming_the_element():
+    q6 = np.zeros((6, 4, 5))
+    q6[[0, 3, 5]] = 1.0 / 3.0
+    a6 = np.zeros_like(q6)
+    bad = q6.copy()
+    bad[3, 2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"q6: element \(3, 2, 1\) is inf; expected finite values"):
+        closure.contract_fields(bad, a6)
+    bad_a = a6.copy()
+    bad_a[1, 0, 4] = np.nan
+    with pytest.raises(ValueError, match=r"a6: element \(1, 0, 4\) is nan"):
+        closure.contract_fields(q6, bad_a, np.empty_like(a6))
+    with pytest.raises(ValueError, match=r"q: element \(0, 0\) is nan"):
+        closure.engine_closure().fourth_moment(np.full((6, 3), np.nan))
+    # a feasible Q has components in [-1/2, 1]: one scaled by 1e300 is far outside the domain the
+    # projection can mean anything for, at every entry point
+    q = np.stack([np.eye(3) / 3] * 2)
+    q[1] *= 1e300
+    for call in (lambda: closure.contract(q, np.zeros_like(q)), lambda: closure.fourth_moment(q),
+                 lambda: closure.contract_fields(q6 * 1e300, a6)):
+        with pytest.raises(ValueError, match=r"element \(\w?[0-9, ]*\) is 3.33+[0-9]?e299; expected values of magnitude "
+                                             r"at most 1e3 \(the closure's domain"):
+            call()
+    # a Q just outside the feasible set (round-off) is still projected and counted, not refused
+    near = np.stack([np.diag([0.5 + 1e-8, 0.5, -1e-8])])
+    _, projected = closure.contract(near, np.zeros_like(near), return_projected=True)
+    assert projected == 1
+    with pytest.raises(ValueError, match="q6: complex values are not allowed"):
+        closure.contract_fields(q6 + 0j, a6)

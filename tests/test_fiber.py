@@ -245,3 +245,24 @@ def test_coincident_points_raise_numerical_error():
 def test_bad_arguments_raise_value_error(X, params, Q, match):
     with pytest.raises(ValueError, match=match):
         fiber.forces(X, params, Q)
+
+
+def test_complex_and_absurdly_large_input_is_refused_naming_the_array_and_element():
+    X = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]])
+    params = {"E": 1e-4, "K": 10.0, "beta": 0.1, "ds": 0.1}
+    for call in (fiber.energy, fiber.forces):
+        with pytest.raises(ValueError, match="X: complex values are not allowed"):
+            call(X + 1j, params)
+        with pytest.raises(ValueError, match="Q_mid: complex values are not allowed"):
+            call(X, params, np.zeros((3, 6)) + 0j)
+        with pytest.raises(ValueError, match=r"Q_mid: element \(2, 4\) is nan"):
+            q = np.zeros((3, 6))
+            q[2, 4] = np.nan
+            call(X, params, q)
+    huge = X.copy()
+    huge[2, 1] = 1e300  # its squared differences overflow: the energy would be inf
+    with pytest.raises(ValueError, match=r"X: element \(2, 1\) is 1e300; expected values of magnitude at most 1e50"):
+        fiber.energy(huge, params)
+    # the largest allowed coordinate still gives a finite energy (the bound's reason)
+    big = X * 1e49
+    assert np.isfinite(fiber.energy(big, params))

@@ -197,3 +197,17 @@ def test_hasimoto_inversion_recovers_radius():
     x = a / ell
     mobility = (1 - ib.HASIMOTO[0] * x + ib.HASIMOTO[1] * x**3) / (6 * np.pi * a)
     assert abs(ib.hasimoto_radius(mobility, ell) - a) < 1e-12
+
+
+def test_kernel_refuses_complex_and_non_finite_offsets_naming_the_element():
+    from activefiber import ib
+
+    phi = ib.kernel("bkp6")
+    r = np.array([[0.0, 0.5], [1.5, np.nan]])
+    with pytest.raises(ValueError, match=r"r: element \(1, 1\) is nan; expected finite values"):
+        phi(r)
+    with pytest.raises(ValueError, match="r: complex values are not allowed"):
+        phi(np.array([0.5 + 1j]))
+    with pytest.raises(ValueError, match=r"r: element \(0,\) is inf"):
+        ib.kernel("peskin4")(np.array([np.inf]))
+    assert phi(0.0) == pytest.approx(phi(np.array([0.0]))[0])  # finite input still works

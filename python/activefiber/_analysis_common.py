@@ -6,17 +6,31 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._arrays import fiber_offsets
+from ._arrays import fiber_offsets, real_input
+
+
+#: Largest magnitude of a coordinate the statistics take: products of two coordinate
+#: differences this large summed over 1e8 points stay far below the float64 overflow (1.8e308),
+#: so no statistic turns inf or NaN without a word.
+MAX_COORDINATE = 1e100
+
+
+class UndefinedStatisticError(ValueError):
+    """A statistic that is undefined for the data given (e.g. the displacement correlation of
+    points that did not move: 0/0)."""
 
 
 def _points(a, name: str, min_points: int = 1) -> np.ndarray:
-    x = np.asarray(a, dtype=np.float64)
+    x = real_input(name, a)  # complex, NaN and inf refused, naming the first bad element
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"{name} has shape {x.shape}; expected (M, 3) points")
     if len(x) < min_points:
         raise ValueError(f"{name} has {len(x)} points; at least {min_points} are needed")
-    if not np.isfinite(x).all():
-        raise ValueError(f"{name} has non-finite entries; all coordinates must be finite")
+    big = np.abs(x) > MAX_COORDINATE
+    if big.any():
+        i, j = np.argwhere(big)[0]
+        raise ValueError(f"{name}: element ({i}, {j}) is {x[i, j]:g}; expected coordinates of magnitude at most "
+                         f"{MAX_COORDINATE:g}")
     return x
 
 

@@ -10,6 +10,9 @@ DEFAULT_MARKER_SPACING_H: float
 MAX_MARKER_SPACING_H: float
 DEFAULT_MARKER_INSET_H: float
 FIBER_DT_CONSTANTS: dict[str, tuple[float, float]]
+MEMORY_SHARE: float
+
+def require_memory(nbytes: float, what: str) -> None: ...
 
 def set_num_threads(n: int) -> None: ...
 def get_num_threads() -> int: ...

@@ -10,9 +10,8 @@ in the engine (`activefiber_sphere::available_memory`).
 from __future__ import annotations
 
 import math
-import os
 
-#: Fraction of the available memory one request may take.
+#: Fraction of the available memory one request may take (the engine's ``MEMORY_SHARE``).
 SHARE = 0.9
 
 
@@ -41,13 +40,9 @@ def boundary_matrix_bytes_at_least(radius: float, spacing_h: float, inset_h: flo
 
 
 def require_memory(nbytes: float, what: str) -> None:
-    """Raise MemoryError if ``nbytes`` exceed :data:`SHARE` of the available memory."""
-    avail = available_memory()
-    if avail is None and hasattr(os, "sysconf"):
-        try:
-            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        except (ValueError, OSError):
-            avail = None
-    if avail is not None and nbytes > SHARE * avail:
-        raise MemoryError(f"{what} needs {nbytes / 1e9:.3g} GB, more than the {SHARE * avail / 1e9:.3g} GB "
-                          "this machine has available")
+    """Raise MemoryError if ``nbytes`` exceed :data:`SHARE` of the available memory: the
+    engine's check (``_engine.require_memory``), which every binding allocation sized by user
+    input makes, so that the threshold and the message are one."""
+    from . import _engine
+
+    _engine.require_memory(float(nbytes), what)

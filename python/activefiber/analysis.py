@@ -34,7 +34,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from . import _pairs
-from ._analysis_common import _points, _tangents, split_fibers  # noqa: F401
+from ._analysis_common import UndefinedStatisticError, _points, _tangents, split_fibers  # noqa: F401
 from ._analysis_conformation import persistence_length, persistence_length_series  # noqa: F401
 from ._analysis_order import (  # noqa: F401
     DEFAULT_NEMATIC_RADIUS,
@@ -115,7 +115,8 @@ def displacement_correlation(X0, X1, bins=50, *, method: str = "auto",
     r : ndarray, shape (nbins,)
         Bin centres.
     C : ndarray, shape (nbins,)
-        ``C`` per bin; NaN for a bin without pairs, and everywhere if ``d ≡ 0``.
+        ``C`` per bin; NaN for a bin without pairs. ``d ≡ 0`` raises
+        ``UndefinedStatisticError`` (a ``ValueError``): C is 0/0 there.
     stderr : ndarray, shape (nbins,)
         Only with ``return_stderr``: sampled estimator ``s_k / sqrt(n_k) / <|d|²>`` with ``s_k``
         the sample standard deviation of ``d_i·d_j`` over the ``n_k`` drawn pairs in bin ``k``
@@ -133,6 +134,9 @@ def displacement_correlation(X0, X1, bins=50, *, method: str = "auto",
     binner = _pairs.Binner(edges)
     d = x1 - x0
     norm = np.einsum("ij,ij->", d, d) / len(d)
+    if norm == 0:
+        raise UndefinedStatisticError("X1 equals X0: the displacement is zero everywhere, and C(r) = <d_i·d_j> / "
+                                      "<|d|²> is undefined (0/0); expected points that moved")
     with np.errstate(invalid="ignore", divide="ignore"):
         if method == "exact":
             counts, sums = _pairs.exact_sums(x0, d, binner)
@@ -147,8 +151,6 @@ def displacement_correlation(X0, X1, bins=50, *, method: str = "auto",
             c = np.where(counts > 0, mean, np.nan) / norm
             err = np.sqrt(m2 / (counts - 1) / counts) / abs(norm)
             err[counts < 2] = np.nan
-    if norm == 0:
-        c[:], err[:] = np.nan, np.nan
     r = 0.5 * (edges[1:] + edges[:-1])
     return (r, c, err) if return_stderr else (r, c)
 
@@ -191,8 +193,13 @@ def displacement_correlation_lags(frames: Sequence, lags: Iterable[int], bins=50
     edges = _bin_edges(bins, None)
     out = np.full((len(lags), len(edges) - 1), np.nan)
     for n, lag in enumerate(lags):
-        curves = [displacement_correlation(frames[o], frames[o + lag], edges, **kwargs)[1]
-                  for o in origins if o + lag < len(frames)]
+        curves = []
+        for o in origins:
+            if o + lag < len(frames):
+                try:
+                    curves.append(displacement_correlation(frames[o], frames[o + lag], edges, **kwargs)[1])
+                except UndefinedStatisticError:  # no motion between these frames: not a usable origin
+                    pass
         if curves:
             with np.errstate(invalid="ignore"):
                 out[n] = np.nanmean(np.array(curves), axis=0) if len(curves) > 1 else curves[0]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _engine
-from ._arrays import fiber_offsets
+from ._arrays import fiber_offsets, real_input
 from .tensors import to_sym6
 
 #: Default fiber spacing as a fraction of the grid spacing h (IB markers at h/2 do not leak).
@@ -89,7 +89,7 @@ def as_params(params) -> FiberParams:
 
 
 def _points(X) -> np.ndarray:
-    X = np.ascontiguousarray(X, dtype=np.float64)
+    X = real_input("X", X, check_finite=False)  # complex refused here; the engine checks the values
     if X.ndim != 2 or X.shape[1] != 3:
         raise ValueError(f"X: shape {X.shape} is not allowed; expected (M + 1, 3)")
     if X.shape[0] < 3:
@@ -112,13 +112,11 @@ def sym6(Q) -> np.ndarray:
 def _q_mid(Q_mid, M: int):
     if Q_mid is None:
         return None
-    Q = np.asarray(Q_mid, dtype=np.float64)
+    Q = real_input("Q_mid", Q_mid)
     if Q.shape == (M, 3, 3):
         Q = sym6(Q)
     elif Q.shape != (M, 6):
         raise ValueError(f"Q_mid: shape {Q.shape} is not allowed; expected (M, 3, 3) or (M, 6) with M = {M}")
-    if not np.isfinite(Q).all():
-        raise ValueError("Q_mid: the tensor has non-finite components; Q must be finite")
     return np.ascontiguousarray(Q)
 
 

@@ -46,10 +46,8 @@ class PeriodicGrid:
         return self._core.h
 
     def nodes(self, kind: str = "center") -> np.ndarray:
-        """Coordinates of the nodes of ``kind``, shape ``(n, n, n, 3)``."""
-        from ._resources import require_memory
-
-        require_memory(24.0 * float(self.n) ** 3, f"nodes of a {self.n}³ grid")
+        """Coordinates of the nodes of ``kind``, shape ``(n, n, n, 3)`` (MemoryError if they
+        cannot fit)."""
         return self._core.nodes(kind)
 
     def solve_stokes(self, f: np.ndarray, check_finite: bool = True):
@@ -138,6 +136,11 @@ class PeriodicGrid:
 DEFAULT_MARKER_SPACING_H = _engine.DEFAULT_MARKER_SPACING_H
 MAX_MARKER_SPACING_H = _engine.MAX_MARKER_SPACING_H
 DEFAULT_MARKER_INSET_H = _engine.DEFAULT_MARKER_INSET_H
+#: Largest marker spacing (in h) whose boundary holds: the slip between markers stays below 1e-3
+#: of the flow at every grid measured up to 2.0h (8.5e-4 at n = 32) and passes it beyond (2.5h:
+#: 2.5e-3 at n = 32; docs/sphere.md). A larger spacing, up to MAX_MARKER_SPACING_H, is allowed
+#: with a warning: the boundary leaks.
+LEAK_MARKER_SPACING_H = 2.0
 
 
 class SphereDomain:
@@ -157,7 +160,8 @@ class SphereDomain:
         Sphere radius.
     marker_spacing : float
         Marker spacing in grid spacings h (as in scenes), in ``(0, MAX_MARKER_SPACING_H]``;
-        default ``DEFAULT_MARKER_SPACING_H``.
+        default ``DEFAULT_MARKER_SPACING_H``; beyond ``LEAK_MARKER_SPACING_H`` (2h) a
+        ``UserWarning`` says the boundary leaks.
     kernel : str
         ``"bkp6"`` (default) or ``"peskin4"``.
     cache_dir : str or Path, optional
@@ -179,6 +183,12 @@ class SphereDomain:
         if not isinstance(grid, PeriodicGrid):
             raise ValueError(f"grid = {grid!r} is not allowed: expected an activefiber.grid.PeriodicGrid")
         self.grid = grid
+        if isinstance(marker_spacing, (int, float)) and LEAK_MARKER_SPACING_H < marker_spacing <= MAX_MARKER_SPACING_H:
+            import warnings
+
+            warnings.warn(f"marker_spacing = {marker_spacing:g} h: beyond {LEAK_MARKER_SPACING_H:g} h the boundary leaks "
+                          "(slip between markers above 1e-3 of the flow, docs/sphere.md); the no-slip and Dirichlet "
+                          "conditions hold only at the markers", stacklevel=2)
         # the engine checks every argument, and the matrices' memory from the marker count
         # before it places a marker
         self._core = _engine.SphereDomain(grid._core, float(radius), float(marker_spacing), float(inset), str(kernel), float(tikhonov), None if cache_dir is None else str(cache_dir))

@@ -54,8 +54,9 @@ class Kernel:
         return self.width / 2
 
     def __call__(self, r):
-        r = np.asarray(r, dtype=np.float64)
-        out = _engine.kernel_phi(self.name, np.ascontiguousarray(r.reshape(-1))).reshape(r.shape)
+        """φ(r) elementwise; ValueError for complex, NaN or infinite r (naming the element)."""
+        r = real_input("r", r)
+        out = _engine.kernel_phi(self.name, r.reshape(-1)).reshape(r.shape)
         return float(out) if r.ndim == 0 else out
 
     def __repr__(self) -> str:

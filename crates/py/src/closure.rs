@@ -1,10 +1,10 @@
 //! `BinghamClosure`: the fitted Bingham closure, `S_B(Q):A` and the full fourth moment.
 
-use crate::arrays::{f64_array, f64_array_mut};
+use crate::arrays::{check_finite, f64_array, f64_array_mut, f64_bytes, require_memory};
 use crate::call::detached;
 use activefiber_closure::{BinghamClosure, ClosureError, MomentTable};
 use ndarray::{ArrayD, IxDyn};
-use numpy::{IntoPyArray, PyArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -22,6 +22,23 @@ fn sym_field_shape(name: &str, shape: &[usize]) -> PyResult<()> {
         return Err(PyValueError::new_err(format!(
             "{name}: shape {shape:?} is not allowed; expected (6, ...) with components xx, xy, xz, yy, yz, zz"
         )));
+    }
+    Ok(())
+}
+
+/// Largest magnitude of a component of Q the closure takes. A feasible Q (trace 1, eigenvalues
+/// in [0, 1]) has components in [-1/2, 1]; round-off and under-resolved advection leave it by
+/// far less, and the projection onto the feasible set of a Q a thousand times outside it
+/// returns a moment that has nothing to do with the input, so such a Q is refused instead.
+pub const Q_LIMIT: f64 = 1e3;
+
+/// The checks every closure entry point makes before the kernel runs: `q` finite and within
+/// [`Q_LIMIT`], `a` (if any) finite, each naming the array and its first bad element.
+fn check_inputs(q: (&str, &PyReadonlyArrayDyn<'_, f64>), a: Option<(&str, &PyReadonlyArrayDyn<'_, f64>)>) -> PyResult<()> {
+    let (name, q) = q;
+    check_finite(name, q.shape(), q.as_slice()?, Some((Q_LIMIT, "the closure's domain: a feasible Q has components in [-1/2, 1]")))?;
+    if let Some((name, a)) = a {
+        check_finite(name, a.shape(), a.as_slice()?, None)?;
     }
     Ok(())
 }
@@ -62,21 +79,22 @@ impl PyBinghamClosure {
     /// as in the time step.
     #[pyo3(signature = (q, a, out=None))]
     fn contract<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, usize)> {
-        let q = f64_array(q, "q")?;
-        let a = f64_array(a, "a")?;
-        sym_field_shape("q", q.shape())?;
+        let q = f64_array(q, "q6")?;
+        let a = f64_array(a, "a6")?;
+        sym_field_shape("q6", q.shape())?;
         let stacked = a.shape().len() == q.shape().len() + 1 && a.shape()[1..] == *q.shape();
         if a.shape() != q.shape() && !stacked {
             return Err(PyValueError::new_err(format!(
-                "a: shape {:?} is not allowed; expected the shape of q, {:?}, or (k,) + that shape",
+                "a6: shape {:?} is not allowed; expected the shape of q6, {:?}, or (k,) + that shape",
                 a.shape(),
                 q.shape()
             )));
         }
+        check_inputs(("q6", &q), Some(("a6", &a)))?;
         let shape = a.shape().to_vec();
         let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
         if let Some(target) = out {
-            let mut rw = f64_array_mut(target, "out", "q or a")?;
+            let mut rw = f64_array_mut(target, "out", "q6 or a6")?;
             if rw.shape() != shape.as_slice() {
                 return Err(PyValueError::new_err(format!("out: shape {:?} is not allowed; expected the shape of a, {shape:?}", rw.shape())));
             }
@@ -103,6 +121,7 @@ impl PyBinghamClosure {
         if a.shape() != q.shape() {
             return Err(PyValueError::new_err(format!("A: shape {:?} is not allowed; expected the shape of Q, {:?}", a.shape(), q.shape())));
         }
+        check_inputs(("Q", &q), Some(("A", &a)))?;
         let shape = a.shape().to_vec();
         let (qs, as_) = (q.as_slice().expect("checked contiguous"), a.as_slice().expect("checked contiguous"));
         if let Some(target) = out {
@@ -133,8 +152,10 @@ impl PyBinghamClosure {
     fn fourth_moment_tensors<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
         let q = f64_array(q, "Q")?;
         tensor_shape("Q", q.shape())?;
+        check_inputs(("Q", &q), None)?;
         let mut shape = q.shape().to_vec();
         shape.extend([3, 3]);
+        require_memory(f64_bytes(9.0 * q.len() as f64), || format!("fourth moments of {} tensors", q.len() / 9))?;
         let qs = q.as_slice().expect("checked contiguous");
         let (out, count) = detached(py, || {
             let mut out = ArrayD::<f64>::zeros(IxDyn(&shape));
@@ -148,7 +169,9 @@ impl PyBinghamClosure {
     fn fourth_moment<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, usize)> {
         let q = f64_array(q, "q")?;
         sym_field_shape("q", q.shape())?;
+        check_inputs(("q", &q), None)?;
         let m = q.len() / 6;
+        require_memory(f64_bytes(81.0 * m as f64), || format!("fourth moments of {m} tensors"))?;
         let qs = q.as_slice().expect("checked contiguous");
         let (out, count) = detached(py, || {
             let mut out = ArrayD::<f64>::zeros(IxDyn(&[m, 3, 3, 3, 3]));

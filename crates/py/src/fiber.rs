@@ -2,7 +2,7 @@
 //! explicit-Euler time-step limit (`activefiber_fiber`). Points are `(M + 1, 3)`; `Q_mid` is
 //! `(M, 6)` symmetric components `xx, xy, xz, yy, yz, zz` (the Python layer converts `(M, 3, 3)`).
 
-use crate::arrays::{check_shape, f64_array, f64_array_mut};
+use crate::arrays::{check_finite, check_shape, f64_array, f64_array_mut, f64_bytes, require_memory};
 use crate::call::detached;
 use activefiber_fiber::{self as fiber, Chains, FiberError, FiberMechanics, FiberParams, RelaxOptions, Relaxer};
 use ndarray::Array2;
@@ -12,10 +12,16 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// Borrow `X` of shape `(M + 1, 3)`.
+/// Largest magnitude of a fiber coordinate: squared differences of coordinates this large,
+/// summed over up to 1e9 points and times moduli up to 1e100, stay below the float64 overflow
+/// (1.8e308); beyond it the energy and forces would come back infinite without a word.
+pub const X_LIMIT: f64 = 1e50;
+
+/// Borrow `X` of shape `(M + 1, 3)`, finite and within [`X_LIMIT`].
 fn points<'py>(x: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
     let arr = f64_array(x, "X")?;
     check_shape("X", arr.shape(), &[None, Some(3)], "(M + 1, 3)")?;
+    check_finite("X", arr.shape(), arr.as_slice()?, Some((X_LIMIT, "beyond it the fiber's energy overflows")))?;
     Ok(arr)
 }
 
@@ -33,6 +39,7 @@ impl<'py> FiberArrays<'py> {
             .map(|q| {
                 let arr = f64_array(q, "Q_mid")?;
                 check_shape("Q_mid", arr.shape(), &[Some(segments), Some(6)], &format!("(M, 6) = ({segments}, 6)"))?;
+                check_finite("Q_mid", arr.shape(), arr.as_slice()?, None)?;
                 Ok::<_, PyErr>(arr)
             })
             .transpose()?;
@@ -154,8 +161,14 @@ fn fiber_second_differences<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, ds: f64
 /// Reproducible random walk of `n_points` points with steps `ds` inside the sphere of `radius`.
 #[pyfunction]
 fn fiber_random_walk(py: Python<'_>, n_points: usize, ds: f64, radius: f64, seed: u64) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    require_memory(walk_bytes(n_points as f64), || format!("a random walk of M = {} segments", n_points.saturating_sub(1)))?;
     let x = detached(py, || fiber::random_walk(n_points, ds, radius, seed))?;
     Ok(to_points(x).into_pyarray(py))
+}
+
+/// Bytes of a random walk of `points` points: its coordinates and the copy handed to Python.
+fn walk_bytes(points: f64) -> f64 {
+    f64_bytes(2.0 * 3.0 * points)
 }
 
 /// Several fibers' random walks (`points[c]` points each) one after the other, and their
@@ -163,6 +176,8 @@ fn fiber_random_walk(py: Python<'_>, n_points: usize, ds: f64, radius: f64, seed
 /// (`activefiber_fiber::random_walks`).
 #[pyfunction]
 fn fiber_random_walks(py: Python<'_>, points: Vec<usize>, ds: f64, radius: f64, seed: u64) -> PyResult<(Bound<'_, PyArray2<f64>>, Vec<usize>)> {
+    let total: f64 = points.iter().map(|&p| p as f64).sum();
+    require_memory(walk_bytes(total), || format!("random walks of {total} points"))?;
     let (x, chains) = detached(py, || fiber::random_walks(&points, ds, radius, seed))?;
     Ok((to_points(x).into_pyarray(py), chains.offsets().to_vec()))
 }

@@ -1,6 +1,6 @@
 //! `PeriodicGrid`: the periodic box and its FFT solvers.
 
-use crate::arrays::{check_shape, f64_array};
+use crate::arrays::{check_shape, f64_array, f64_bytes, require_memory, spectrum_bytes};
 use crate::call::detached;
 use activefiber_grid::{Grid, GridError, HelmholtzSolver, NodeKind, StokesSolver};
 use ndarray::{Array3, Array4, ArrayD, IxDyn};
@@ -56,6 +56,7 @@ impl PyPeriodicGrid {
     fn nodes<'py>(&self, py: Python<'py>, kind: &str) -> PyResult<Bound<'py, PyArray4<f64>>> {
         let kind = node_kind(kind)?;
         let n = self.grid.n();
+        require_memory(f64_bytes(3.0 * (n as f64).powi(3)), || format!("nodes of a {n}³ grid"))?;
         let flat = self.grid.nodes(kind);
         let arr = Array4::from_shape_vec((n, n, n, 3), flat).expect("node array shape");
         Ok(arr.into_pyarray(py))
@@ -68,6 +69,10 @@ impl PyPeriodicGrid {
         check_shape("f", f.shape(), &[Some(3), Some(n), Some(n), Some(n)], &format!("(3, {n}, {n}, {n})"))?;
         let fs = f.as_slice().expect("checked contiguous");
         let grid = self.grid;
+        // u and q, and a first solve's solver: three force spectra and the pressure's, and the
+        // FFT's per-plane scratch (about one more spectrum)
+        let solver = if self.stokes.lock().unwrap_or_else(|e| e.into_inner()).is_none() { 5.0 * spectrum_bytes(n) } else { 0.0 };
+        require_memory(f64_bytes(4.0 * (n as f64).powi(3)) + solver, || format!("a Stokes solve on a {n}³ grid"))?;
         let (u, q) = detached(py, || {
             let mut guard = self.stokes.lock().unwrap_or_else(|e| e.into_inner());
             let solver = guard.get_or_insert_with(|| StokesSolver::new(grid));
@@ -92,6 +97,9 @@ impl PyPeriodicGrid {
         }
         let gs = g.as_slice().expect("checked contiguous");
         let grid = self.grid;
+        // φ, and a first solve's solver: one spectrum and the FFT's scratch (about one more)
+        let solver = if self.helmholtz.lock().unwrap_or_else(|e| e.into_inner()).is_none() { 2.0 * spectrum_bytes(n) } else { 0.0 };
+        require_memory(f64_bytes(gs.len() as f64) + solver, || format!("a Helmholtz solve on a {n}³ grid"))?;
         let phi = detached(py, || {
             let mut guard = self.helmholtz.lock().unwrap_or_else(|e| e.into_inner());
             let solver = guard.get_or_insert_with(|| HelmholtzSolver::new(grid));

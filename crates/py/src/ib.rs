@@ -1,6 +1,6 @@
 //! `Spreader` and the kernel functions: the immersed-boundary layer (crate `activefiber-ib`).
 
-use crate::arrays::{check_shape, f64_array};
+use crate::arrays::{check_finite, check_shape, f64_array, f64_bytes, require_memory};
 use crate::call::detached;
 use crate::grid::PyPeriodicGrid;
 use activefiber_ib::{IbError, Placement, Spreader, KERNELS};
@@ -33,6 +33,13 @@ impl PySpreader {
     fn new(grid: PyRef<'_, PyPeriodicGrid>, kind: &str, kernel: &str) -> PyResult<Self> {
         let placement = Placement::from_name(kind).map_err(ib_err)?;
         let kernel = activefiber_ib::kernel(kernel).map_err(ib_err)?;
+        // `Spreader::new` indexes its tiles' buckets: (tiles² n + 1) usize, tiles = 2 ⌊n / 2p⌋;
+        // and a spreader is of use only with one field of the grid, which spreading allocates
+        // (so `PeriodicGrid(4096, 1.0).spread(...)` is refused here, before the 15 GB index)
+        let n = grid.grid.n();
+        let tiles = (2 * (n / (2 * kernel.width()))).max(1) as f64;
+        let index = 8.0 * (tiles * tiles * n as f64 + 1.0) + 4.0 * n as f64;
+        require_memory(index + f64_bytes((n as f64).powi(3)), || format!("a spreader and one field on a {n}³ grid"))?;
         Ok(PySpreader { inner: Mutex::new(Spreader::new(grid.grid, kernel, placement)), kind: kind.to_string() })
     }
 
@@ -53,6 +60,9 @@ impl PySpreader {
         let points = f64_array(points, "points")?;
         check_shape("points", points.shape(), &[None, Some(3)], "(M, 3)")?;
         let ps = points.as_slice().expect("checked contiguous");
+        // per point: its bucket and order (u32 each) and 3 weights and 3 first nodes per offset set
+        let (m, sets, p) = ((ps.len() / 3) as f64, if self.kind == "faces" { 2.0 } else { 1.0 }, self.lock().kernel().width() as f64);
+        require_memory(m * (8.0 + sets * 3.0 * (8.0 * p + 4.0)), || format!("spreading weights of {m} points"))?;
         detached(py, || self.lock().set_points(ps))
     }
 
@@ -73,6 +83,7 @@ impl PySpreader {
             check_shape("weights", w.shape(), &[Some(m)], &format!("({m},)"))?;
         }
         let out_shape: Vec<usize> = if shape.len() == 1 { vec![n, n, n] } else { vec![c, n, n, n] };
+        require_memory(f64_bytes(c as f64 * (n as f64).powi(3)), || format!("a spread field of {c} component(s) on a {n}³ grid"))?;
         let vs = values.as_slice().expect("checked contiguous");
         let ws = weights.as_ref().map(|w| w.as_slice().expect("checked contiguous"));
         let field = detached(py, || {
@@ -96,6 +107,7 @@ impl PySpreader {
             _ => return Err(PyValueError::new_err(format!("field: shape {shape:?} is not allowed; expected ({n}, {n}, {n}) or (c, {n}, {n}, {n})"))),
         };
         let out_shape: Vec<usize> = if shape.len() == 3 { vec![m] } else { vec![m, c] };
+        require_memory(f64_bytes(m as f64 * c as f64), || format!("{c} interpolated component(s) at {m} points"))?;
         let fs = field.as_slice().expect("checked contiguous");
         let out = detached(py, || {
             let mut out = ArrayD::<f64>::zeros(IxDyn(&out_shape));
@@ -116,6 +128,7 @@ impl PySpreader {
 fn kernel_phi<'py>(py: Python<'py>, name: &str, r: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let k = activefiber_ib::kernel(name).map_err(ib_err)?;
     let r = f64_array(r, "r")?;
+    check_finite("r", r.shape(), r.as_slice().expect("checked contiguous"), None)?;
     let out = r.as_array().mapv(|x| k.phi(x));
     Ok(out.into_pyarray(py))
 }

@@ -29,6 +29,9 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_MARKER_INSET_H", activefiber_sphere::DEFAULT_INSET_H)?;
     // the fiber's limits dt < C_K h²/K and dt < C_E h⁴/E (6-point kernel), per scheme
     m.add("FIBER_DT_CONSTANTS", [("explicit", (activefiber_fiber::BKP6_STRETCH, activefiber_fiber::BKP6_BEND)), ("implicit", (activefiber_fiber::IMPLICIT_STRETCH, activefiber_fiber::IMPLICIT_BEND))].into_iter().collect::<std::collections::HashMap<_, _>>())?;
+    // the one memory check of allocations sized by user input, for the Python layer too
+    m.add("MEMORY_SHARE", arrays::MEMORY_SHARE)?;
+    m.add_function(wrap_pyfunction!(require_memory, m)?)?;
     threads::register(m)?;
     grid::register(m)?;
     ib::register(m)?;
@@ -37,4 +40,11 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     stepper::register(m)?;
     sphere::register(m)?;
     Ok(())
+}
+
+/// Raise MemoryError if `nbytes` exceed the share of the available memory one request may take
+/// (`arrays::require_memory`, which every binding allocation sized by user input calls).
+#[pyfunction]
+fn require_memory(nbytes: f64, what: String) -> PyResult<()> {
+    arrays::require_memory(nbytes, || what)
 }

@@ -21,7 +21,7 @@ mod spd;
 pub use cache::{CacheKey, FactorCache};
 use cache::Lookup;
 pub use constrained::{mobility_factor, ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
-pub use domain::{factor_key, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
+pub use domain::{available_memory, factor_key, scene_markers, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
 pub use error::SphereError;
 pub use mobility::{form_with as form_mobility_with, Formation, Operator};
 pub use markers::Markers;

@@ -13,6 +13,7 @@ import functools
 
 import numpy as np
 
+from .._arrays import real_input
 from .table import DATA_FILE, Table
 
 #: Eigenvalues below ``-TOLERANCE`` or ``|tr Q - 1| > TOLERANCE`` count as infeasible.
@@ -29,12 +30,10 @@ def engine_closure():
 
 
 def _tensors(name: str, x) -> np.ndarray:
-    """``x`` as a C-contiguous float64 ``(..., 3, 3)`` array (no copy when it already is one);
-    the engine checks that it is finite and symmetric."""
-    x = np.asarray(x)
-    if np.iscomplexobj(x):
-        raise ValueError(f"{name}: complex values are not allowed; expected real tensors")
-    x = np.ascontiguousarray(x, dtype=np.float64)
+    """``x`` as a C-contiguous float64 ``(..., 3, 3)`` array (no copy when it already is one;
+    complex refused); the engine checks that it is finite, within the closure's domain
+    (``|Q_ij| <= 1e3``) and symmetric."""
+    x = real_input(name, x, check_finite=False)  # the engine checks finiteness and the domain
     if x.ndim < 2 or x.shape[-2:] != (3, 3):
         raise ValueError(f"{name}: shape {x.shape} is not allowed; expected (..., 3, 3)")
     return x
@@ -85,7 +84,7 @@ def contract_fields(q6: np.ndarray, a6: np.ndarray, out: np.ndarray | None = Non
     projected : int
         Number of points whose Q was infeasible beyond :data:`TOLERANCE` and was projected.
     """
-    return engine_closure().contract(q6, a6, out)
+    return engine_closure().contract(real_input("q6", q6, check_finite=False), real_input("a6", a6, check_finite=False), out)
 
 
 def fourth_moment(Q, return_projected: bool = False):
