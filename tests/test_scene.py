@@ -146,3 +146,95 @@ def test_scenes_that_cannot_fit_or_exceed_the_memory_are_refused_naming_the_fiel
     with pytest.raises(SceneError, match=r"domain.marker_spacing = 0.01: .*GB.*sphere's boundary matrices"):
         Scene.from_dict({"domain": {"n": 256, "marker_spacing": 0.01}, "time": {"allow_unstable_dt": True}})
     assert Scene.builtin("paper-beta0.2").fiber_points() == 3518  # L = 65.95 at ds = h/2: M = 3517
+
+
+@pytest.mark.parametrize("text", [
+    "[" + ".".join(["a"] * 5000) + "]\nx = 1",  # a table header 5000 deep: parsed, but its repr recursed
+    "a = " + "{b = " * 3000 + "1" + "}" * 3000,  # inline tables: the parser itself recursed
+    "[domain." + ".".join(["t"] * 100000) + "]",
+])
+def test_tables_nested_deeply_are_scene_errors_naming_the_file(tmp_path, text):
+    path = tmp_path / "deep.toml"
+    path.write_text(text)
+    with pytest.raises(SceneError) as err:
+        Scene.load(path)
+    assert str(path) in str(err.value) or err.value.problems[0][0] in ("a", "domain.t")
+    assert len(str(err.value)) < 2000  # the value is shown cut short, not in full
+
+
+def test_a_parse_error_names_the_file_and_the_line(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text("[domain]\nn = 32\nlength = \n")
+    with pytest.raises(SceneError) as err:
+        Scene.load(path)
+    (field, value, allowed), = err.value.problems
+    assert (field, value) == ("scene", str(path))
+    assert "not valid TOML" in allowed and "line 3" in allowed
+
+
+def test_every_problem_of_a_multi_error_scene_names_its_field():
+    # n and dt of the wrong type, in their sections and (a common slip) above every header
+    for data, names in [({"domain": {"n": "64"}, "time": {"dt": "x"}}, ["domain.n", "time.dt"]),
+                        ({"n": "64", "dt": "x"}, ["n", "dt"])]:
+        with pytest.raises(SceneError) as err:
+            Scene.from_dict(data)
+        assert [p[0] for p in err.value.problems] == names
+        msg = str(err.value)
+        assert all(f"  - {name} = " in msg for name in names)
+    with pytest.raises(SceneError, match=r"dt is a field of \[time\]"):
+        Scene.from_dict({"dt": 0.1})
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", 'name = "nothing"\n'])
+def test_a_scene_file_that_sets_nothing_is_refused_with_the_builtin_scenes(tmp_path, text):
+    path = tmp_path / "empty.toml"
+    path.write_text(text)
+    with pytest.raises(SceneError) as err:
+        Scene.load(path)
+    (field, value, allowed), = err.value.problems
+    assert (field, value) == ("scene", str(path))
+    assert "sets no field" in allowed and all(name in allowed for name in builtin_names())
+
+
+def test_a_file_scene_without_output_path_writes_its_stem(tmp_path):
+    (tmp_path / "my-run.toml").write_text("[time]\nsteps = 3\n")
+    (tmp_path / "kept.toml").write_text('[output]\npath = "elsewhere.h5"\nevery = 3\n')
+    assert Scene.load(tmp_path / "my-run.toml").output.path == "my-run.h5"
+    assert Scene.load(tmp_path / "kept.toml").output.path == "elsewhere.h5"
+    assert Scene.from_toml("[time]\nsteps = 3\n").output.path == "run.h5"  # text, not a file: no stem
+
+
+def test_simulation_takes_a_builtin_name_or_a_file_and_refuses_other_kinds(tmp_path):
+    from activefiber import Simulation
+
+    sim = Simulation("quickstart", output=tmp_path / "q.h5")
+    assert sim.scene == Scene.builtin("quickstart") and sim.path == tmp_path / "q.h5"
+    (tmp_path / "s.toml").write_text("[time]\nsteps = 3\n")
+    assert Simulation(tmp_path / "s.toml", output=tmp_path / "s.h5").scene.time.steps == 3
+    with pytest.raises(SceneError, match="neither a TOML file nor a built-in scene"):
+        Simulation("no-such-scene")
+    with pytest.raises(TypeError, match="scene = 3: expected an activefiber.Scene"):
+        Simulation(3)
+
+
+def test_a_scene_that_would_take_days_is_refused_with_the_estimate_unless_allowed():
+    from activefiber.scene import WORK_BOUNDS, WORK_RATES
+
+    # the paper scene's setup and run are far inside the bounds
+    paper = Scene.builtin("paper-beta0.2")
+    est = paper.work_estimate()
+    assert est["relaxation"] + est["factors"] < WORK_BOUNDS["setup"] and est["run"] < WORK_BOUNDS["run"]
+    # relaxing its 3518 points 1e9 times: at 1 µs per point and step, 3.5e6 s
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({"fiber": {"relax_steps": 10**9}})
+    (field, value, allowed), = err.value.problems
+    assert (field, value) == ("fiber.relax_steps", 10**9) and "allow_long_run" in allowed
+    amount, unit = allowed.split("at least ")[1].split(" ")[:2]
+    seconds = float(amount) * (86400 if unit.startswith("days") else 3600)
+    assert seconds == pytest.approx(WORK_RATES["relax_point_step"] * 3518 * 10**9, rel=2e-3)
+    # 1e8 steps of a 64³ grid: at least 0.3 µs per cell and step, 91 days
+    with pytest.raises(SceneError, match=r"time.steps = 100000000: the run \(1e\+08 steps of a 64³ grid.*at least 9[0-9.]+ days"):
+        Scene.from_dict({"time": {"steps": 10**8}})
+    # confirmed: accepted
+    ok = Scene.from_dict({"time": {"steps": 10**8, "allow_long_run": True}})
+    assert ok.work_estimate()["run"] > WORK_BOUNDS["run"]

@@ -12,6 +12,22 @@ The Rust engine raises these by name (``crates/py/src/errors.rs``).
 
 from __future__ import annotations
 
+import reprlib
+
+#: How a problem shows its value: nested tables a few levels deep and long strings cut short, so
+#: a hostile value (tables nested 100 000 deep, a megabyte string) gives a readable message
+#: instead of a RecursionError from ``repr``.
+_SHOW = reprlib.Repr()
+_SHOW.maxlevel, _SHOW.maxstring, _SHOW.maxother, _SHOW.maxdict, _SHOW.maxlist = 3, 120, 120, 8, 12
+
+
+def shown(value) -> str:
+    """``repr(value)``, shortened for a message."""
+    try:
+        return _SHOW.repr(value)
+    except RecursionError:
+        return f"<a {type(value).__name__} nested too deeply to show>"
+
 
 class ActiveFiberError(Exception):
     """Base class of activefiber's own errors."""
@@ -32,7 +48,7 @@ class SceneError(ActiveFiberError, ValueError):
             if field is None:
                 lines.append(f"  - {allowed}")
             else:
-                lines.append(f"  - {field} = {value!r}: {allowed}")
+                lines.append(f"  - {field} = {shown(value)}: {allowed}")
         super().__init__(f"{len(self.problems)} problem(s) in the scene:\n" + "\n".join(lines))
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import reprlib
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -28,6 +29,22 @@ from .errors import SceneError
 MAX_STEPS = 10**9
 #: The most fibers a scene may hold (each is relaxed and its statistics analysed separately).
 MAX_FIBERS = 10_000
+
+
+#: Seconds per unit of work on two cores of the machine class the tables were measured on
+#: (benchmarks/results/step.md, docs/sphere.md), each rounded down to a lower bound: a step costs
+#: at least 0.3 µs per grid cell (periodic suspension, n = 64, 2 threads: 97 ms / 64³ = 0.37 µs)
+#: and 1 µs per fiber point (the sphere scene's fiber phase, 9 ms for 3518 points: 2.6 µs); a
+#: relaxation step 1 µs per point; forming the boundary matrices 0.1 µs per marker and cell
+#: (S + H at n = 64, 1.75h: 208 s for 2820 markers: 0.28 µs).
+WORK_RATES = {"step_cell": 0.3e-6, "step_point": 1e-6, "relax_point_step": 1e-6, "formation_column_cell": 0.1e-6}
+#: Largest lower bounds on the setup and the run a scene may have without ``time.allow_long_run``:
+#: 4 hours (the paper scene's setup is a few minutes) and 7 days (its runs take hours).
+WORK_BOUNDS = {"setup": 4 * 3600.0, "run": 7 * 86400.0}
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.3g} h" if seconds < 86400 * 10 else f"{seconds / 86400:.3g} days"
 
 
 @functools.lru_cache(maxsize=None)
@@ -173,6 +190,8 @@ class Time:
                        factor per level)
     cfl                largest max|u| dt/h of a substep, > 0
     max_dstretch       largest change of a fiber segment's stretch in a substep, > 0
+    allow_long_run     run a scene whose work estimate exceeds the bounds (setup 4 h, run 7 days
+                       on this machine class; docs/scenes.md, "Work estimate")
     """
 
     dt: float = _spec(0.005, "> 0", _positive)
@@ -184,6 +203,7 @@ class Time:
     adaptive_levels: int = _spec(4, "integer from 1 to 8", lambda v: 1 <= v <= 8)
     cfl: float = _spec(0.5, "> 0", _positive)
     max_dstretch: float = _spec(0.001, "> 0", _positive)
+    allow_long_run: bool = _spec(False, "true or false")
 
     def total_steps(self) -> int:
         return max(1, round(self.t_end / self.dt)) if self.t_end > 0 else self.steps
@@ -252,7 +272,9 @@ class Scene:
         sections = {}
         for key, value in data.items():
             if key not in SECTIONS:
-                problems.append((key, value, f"unknown section; allowed: {', '.join(SECTIONS)}"))
+                home = [s for s, c in SECTIONS.items() if key in {f.name for f in dataclasses.fields(c)}]
+                where = f" ({key} is a field of {' and '.join(f'[{s}]' for s in home)}: write it below that header)" if home else ""
+                problems.append((key, value, f"unknown section; allowed: {', '.join(SECTIONS)}{where}"))
         for sname, scls in SECTIONS.items():
             raw = data.get(sname, {})
             if not isinstance(raw, dict):
@@ -280,14 +302,33 @@ class Scene:
 
     @classmethod
     def from_toml(cls, source: str | Path) -> "Scene":
-        """Read a scene from a TOML file path or TOML text."""
+        """Read a scene from a TOML file path or TOML text.
+
+        Any failure of the parser is a :class:`SceneError` naming the file (for a file) and
+        the parser's line and column where it gives them. A file that sets no field is refused
+        (far more often a mistake than a wish for the default scene); a file that does not set
+        ``output.path`` writes ``STEM.h5`` in the working directory, as the built-in scenes are
+        named after themselves.
+        """
         text, name = _read_source(source)
+        is_file = name is not None
+        what = ("scene", str(source)) if is_file else (None, None)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
-            raise SceneError([(None, None, f"not valid TOML: {e}")]) from None
+            raise SceneError([(*what, f"not valid TOML: {e}")]) from None
         except RecursionError:
-            raise SceneError([(None, None, "not a scene: the TOML is nested too deeply")]) from None
+            raise SceneError([(*what, "not a scene: the TOML is nested too deeply")]) from None
+        except Exception as e:  # noqa: BLE001 -- a parser failure of any other kind is still a bad file
+            raise SceneError([(*what, f"not valid TOML ({type(e).__name__}: {e})")]) from None
+        if is_file:
+            if not {k for k in data if k != "name"}:
+                raise SceneError([(*what, "sets no field; allowed: a scene with at least one section (a file that "
+                                   "sets nothing is a mistake more often than a wish for the defaults: to run "
+                                   "a default scene, name a built-in one: " + ", ".join(builtin_names()) + ")")])
+            output = data.get("output")
+            if output is None or (isinstance(output, dict) and "path" not in output):
+                data = {**data, "output": {**(output or {}), "path": f"{name}.h5"}}
         return cls.from_dict(data, name=name)
 
     @classmethod
@@ -417,6 +458,57 @@ class Scene:
         return problems
 
 
+    def work_estimate(self) -> dict:
+        """Lower bounds on the wall time, in seconds on two cores of this machine class, of the
+        setup (``relaxation`` of the initial fibers, ``factors``: forming the sphere's boundary
+        matrices) and of the ``run`` (every step), from the committed step and formation tables
+        (:data:`WORK_RATES`); each a lower bound, so a scene refused by them takes at least as
+        long as the message says."""
+        d, f = self.domain, self.fiber
+        cells = float(d.n) ** 3
+        points = float(self.fiber_points()) if f.enabled else 0.0
+        relax = WORK_RATES["relax_point_step"] * points * f.relax_steps
+        factors = 0.0
+        if d.kind == "sphere" and (f.enabled or self.suspension.enabled):
+            from ._resources import boundary_matrix_bytes_at_least
+
+            # markers (a lower bound, as the memory check counts them) from the bytes of the matrices
+            markers = math.sqrt(boundary_matrix_bytes_at_least(d.radius, d.marker_spacing, d.marker_inset, d.h) / 80.0)
+            factors = WORK_RATES["formation_column_cell"] * markers * cells
+        run = self.time.total_steps() * (WORK_RATES["step_cell"] * cells + WORK_RATES["step_point"] * points)
+        return {"relaxation": relax, "factors": factors, "run": run}
+
+    def _work_problems(self) -> list:
+        """A scene whose setup or run would exceed :data:`WORK_BOUNDS`, named by the field that
+        costs most, unless ``time.allow_long_run``."""
+        if self.time.allow_long_run:
+            return []
+        est = self.work_estimate()
+        d, f, t = self.domain, self.fiber, self.time
+        setup = est["relaxation"] + est["factors"]
+        problems = []
+        if setup > WORK_BOUNDS["setup"]:
+            if est["relaxation"] >= est["factors"]:
+                what = f"relaxing the initial fibers: {self.fiber_points():.3g} points, {f.relax_steps} steps"
+                default = Fiber()
+                name = ("fiber.ds_over_h" if f.ds_over_h < default.ds_over_h else "fiber.relax_steps"
+                        if f.relax_steps > default.relax_steps else "fiber.lengths" if f.lengths
+                        else "fiber.length" if f.length > 0 else "fiber.phi")
+                value = getattr(f, name[6:])
+            else:
+                name, value, what = ("domain.marker_spacing", d.marker_spacing, "forming the sphere's boundary matrices") \
+                    if d.marker_spacing < _engine.DEFAULT_MARKER_SPACING_H else ("domain.n", d.n, "forming the sphere's boundary matrices")
+            problems.append((name, value, f"the setup ({what}) would take at least {_hours(setup)} on this machine "
+                             f"class, beyond the {_hours(WORK_BOUNDS['setup'])} allowed; a smaller scene, or set "
+                             "time.allow_long_run = true"))
+        if est["run"] > WORK_BOUNDS["run"]:
+            field = "time.t_end" if t.t_end > 0 else "time.steps"
+            problems.append((field, getattr(t, field[5:]), f"the run ({t.total_steps():.3g} steps of a {d.n}³ grid"
+                             f"{f' and {self.fiber_points():.3g} fiber points' if f.enabled else ''}) would take at least "
+                             f"{_hours(est['run'])} on this machine class, beyond the {_hours(WORK_BOUNDS['run'])} "
+                             "allowed; fewer steps, a coarser grid, or set time.allow_long_run = true"))
+        return problems
+
     def fiber_dt_limit(self) -> float:
         """Largest stable fiber time step of this grid and ``time.fiber_scheme`` (inf without a
         fiber): the engine's limits dt < C_K h²/K, C_E h⁴/E (docs/model.md §2.9)."""
@@ -475,6 +567,8 @@ class Scene:
             problems.append(("fiber.lengths", list(f.lengths), f"gives {len(f.lengths)} lengths for fiber.count = {f.count}; "
                              "allowed: one length per fiber, or an empty list"))
         problems += self._size_problems(valid)
+        if not problems and not skip:  # the estimate reads every field: only for a scene valid so far
+            problems += self._work_problems()
         if not valid("time.dt", "fiber.K", "fiber.E", "fiber.enabled", "time.allow_unstable_dt", "time.fiber_scheme",
                      "time.adaptive_levels"):
             return problems

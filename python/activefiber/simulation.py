@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__, analysis
 from .errors import NumericalError
-from .output import NoCheckpointError, RunWriter, prepare_path
+from .output import NoCheckpointError, RunWriteError, RunWriter, prepare_path
 from .scene import Scene
 from .tensors import DIAGONAL, SYM_NAMES
 
@@ -194,8 +194,9 @@ class Simulation:
 
     Parameters
     ----------
-    scene : Scene
-        A validated scene (``Scene.load(name_or_path)``).
+    scene : Scene, str or path-like
+        A scene, or what :meth:`Scene.load` takes: a built-in scene's name (``"quickstart"``)
+        or a TOML file; anything else is a TypeError.
     output : path-like, optional
         Run file; default ``scene.output.path``.
     resume, overwrite : bool
@@ -210,6 +211,11 @@ class Simulation:
 
     def __init__(self, scene: Scene, output=None, resume: bool = False, overwrite: bool = False,
                  cache_dir=None, progress: bool = False):
+        if isinstance(scene, (str, Path)):
+            scene = Scene.load(scene)
+        elif not isinstance(scene, Scene):
+            raise TypeError(f"scene = {scene!r:.80}: expected an activefiber.Scene, a built-in scene's name "
+                            "or a TOML file path")
         self.scene = scene.validate()
         self.path = Path(output or scene.output.path)
         prepare_path(self.path, resume=resume, overwrite=overwrite)
@@ -324,7 +330,10 @@ class Simulation:
                                            fiber_offsets=None if fiber is None else list(map(int, self.fiber_offsets)))
             for operator, info in self.stepper.info.items():
                 if isinstance(info, dict) and info.get("cache_note"):
-                    warnings.warn(f"sphere {operator} factor: {info['cache_note']}", stacklevel=2)
+                    note = info["cache_note"]
+                    if not info.get("from_cache"):  # formed here: kept in memory whatever the cache did
+                        note += "; this run goes on with the factor in memory (the next run forms it again)"
+                    warnings.warn(f"sphere {operator} factor: {note}", stacklevel=2)
             if self.resume:
                 ck = self.writer.checkpoint
                 st = ck["state"]
@@ -419,8 +428,13 @@ class Simulation:
         from .xdmf import write_xdmf
 
         lay = self.writer.layout
-        write_xdmf(self.path, self.scene, self.writer.times, lay["fiber"], lay["tracers"],
-                   nodes="geometry" in self.writer.f, fiber_offsets=lay["static"].get("fiber_offsets"))
+        try:
+            write_xdmf(self.path, self.scene, self.writer.times, lay["fiber"], lay["tracers"],
+                       nodes="geometry" in self.writer.f, fiber_offsets=lay["static"].get("fiber_offsets"))
+        except (OSError, RuntimeError) as e:  # a full disk: the run file itself is unharmed
+            raise RunWriteError(f"{self.path.with_suffix('.xdmf')} (the run's ParaView sidecar): cannot be written "
+                                f"({e}); the run stops with every frame kept in {self.path}: free space, then "
+                                "--resume continues the run and rewrites the sidecar") from None
 
     def write_checkpoint(self):
         self.writer.write_checkpoint(self.step, self.time, self.state())
@@ -459,5 +473,8 @@ class Simulation:
             if isinstance(h, Progress):
                 h.close()
         if self.writer is not None and self.writer.f.id.valid:
-            self.write_xdmf()
-            self.writer.close()
+            try:
+                if not self.writer.broken:  # after a failed write nothing more is written
+                    self.write_xdmf()
+            finally:
+                self.writer.close()
