@@ -248,3 +248,112 @@ def test_a_cut_run_file_is_refused_at_once_by_reader_resume_and_command_line(tmp
     assert cut.stat().st_size == max(64, int(fraction * size))  # left untouched
     with open_run(path) as run:  # the intact original still reads
         assert run.frames == 40
+
+
+# ---- faults a long run meets ----------------------------------------------------------------
+CLOCKS = ("timings/", "diagnostics/seconds_per_step")
+
+
+def fault_scene(path, steps=24):
+    """A periodic suspension with a fiber: 13 frames, checkpoints at steps 0, 8, 16, 24."""
+    from activefiber import Scene
+
+    d = Scene.builtin("periodic-suspension").to_dict()
+    d["domain"]["n"] = 16
+    d["time"].update(steps=steps, t_end=0.0, dt=0.002)
+    d["fiber"].update(enabled=True, length=3.0, relax_steps=0)
+    d["output"].update(path=str(path), every=2, checkpoint_every=8, fields="full")
+    return Scene.from_dict(d)
+
+
+def assert_same_frames(a_path, b_path):
+    with open_run(a_path) as a, open_run(b_path) as b:
+        assert a.frames == b.frames
+        names = []
+        a.f.visititems(lambda n, o: names.append(n) if n.split("/")[0] in
+                       ("time", "frames", "fiber", "fields", "diagnostics") and hasattr(o, "shape") else None)
+        for name in names:
+            if not name.startswith(CLOCKS):
+                assert a.f[name][: a.frames].tobytes() == b.f[name][: b.frames].tobytes(), name
+
+
+FULL_DISK = textwrap.dedent(r'''
+    import os, resource, signal, sys
+    from activefiber import Scene, Simulation
+    from activefiber.output import RunWriteError, RunWriter
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG, as on a full disk
+    scene, path, where, at = Scene.from_toml(open(sys.argv[1]).read()), sys.argv[2], sys.argv[3], int(sys.argv[4])
+    method = "write_frame" if where == "frame" else "write_checkpoint"
+    original, calls = getattr(RunWriter, method), [0]
+
+    def limited(self, *args, **kwargs):
+        calls[0] += 1
+        if calls[0] == at:  # from this write on the file cannot grow by one byte
+            resource.setrlimit(resource.RLIMIT_FSIZE, (os.path.getsize(self.path), resource.RLIM_INFINITY))
+        return original(self, *args, **kwargs)
+
+    setattr(RunWriter, method, limited)
+    try:
+        Simulation(scene, output=path, cache_dir=False).run()
+    except RunWriteError as e:
+        print(e)
+        sys.exit(5)
+''')
+
+
+@pytest.mark.parametrize("where, at", [("frame", 7), ("checkpoint", 2)])
+def test_no_space_left_stops_the_run_naming_the_file_keeps_every_frame_and_resumes_bitwise(tmp_path, where, at):
+    from activefiber import Simulation
+
+    reference = Simulation(fault_scene(tmp_path / "ref.h5"), cache_dir=False).run()
+    path = tmp_path / "full.h5"
+    (tmp_path / "s.toml").write_text(fault_scene(path).to_toml())
+    p = subprocess.run([sys.executable, "-c", FULL_DISK, str(tmp_path / "s.toml"), str(path), where, str(at)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 5, (p.returncode, p.stderr[-3000:])  # a clean error, not a crash
+    message = p.stdout
+    assert str(path) in message and "no space to write" in message and "--resume" in message
+    assert (f"write frame {at - 1} " in message) if where == "frame" else ("checkpoint at step 8" in message)
+    with open_run(path) as run:
+        # every frame before the fault: frames 0..at-2 (the at-th frame write failed); the
+        # checkpoint fault (the second checkpoint, at step 8, the first to grow its slot) comes
+        # after frame 4
+        kept = at - 1 if where == "frame" else 5
+        assert run.frames == kept, (run.frames, message)
+    with open_run(reference) as ref, open_run(path) as run:
+        assert run.fiber.tobytes() == ref.fiber[:kept].tobytes()
+    Simulation(fault_scene(path), output=path, resume=True, cache_dir=False).run()  # space is back
+    assert_same_frames(path, reference)
+
+
+def test_a_second_writer_is_refused_at_once_and_the_first_run_is_unharmed(tmp_path):
+    import time
+
+    from activefiber import Simulation
+    from activefiber.output import RunInUseError
+
+    path = tmp_path / "run.h5"
+    scene = fault_scene(path, steps=400)
+    (tmp_path / "s.toml").write_text(scene.to_toml())
+    first = subprocess.Popen([sys.executable, "-m", "activefiber", "run", str(tmp_path / "s.toml"), "-q"],
+                             cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (path.exists() and path.with_name("run.h5.lock").exists()):
+            assert time.monotonic() < deadline and first.poll() is None, "the first run did not start"
+            time.sleep(0.05)
+        for mode in ({"resume": True}, {"overwrite": True}):
+            t0 = time.monotonic()
+            with pytest.raises(RunInUseError, match=rf"{path}: process {first.pid} is writing it"):
+                Simulation(scene, **mode, cache_dir=False).run()
+            assert time.monotonic() - t0 < 5  # at once, not after building anything
+            assert path.exists()
+        cli = subprocess.run([sys.executable, "-m", "activefiber", "run", str(tmp_path / "s.toml"), "--resume"],
+                             cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        assert cli.returncode == 2 and "is writing it" in cli.stderr and "Traceback" not in cli.stderr, cli.stderr
+    finally:
+        _, err = first.communicate(timeout=600)
+    assert first.returncode == 0, err
+    with open_run(path) as run:
+        assert run.frames == 201 and run.steps[-1] == 400
+    assert not path.with_name("run.h5.lock").exists()

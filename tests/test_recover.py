@@ -176,3 +176,105 @@ def test_recover_command_line_exit_codes_and_messages(original, tmp_path):
     assert code == 2 and "not an activefiber run file" in err, err
     code, err = recover_cli(tmp_path / "missing.h5")
     assert code == 2 and "no such run file" in err, err
+
+
+def flip_bit(path, dataset, row):
+    """Flip one bit in the middle of the chunk holding ``row`` of ``dataset`` (found by plain
+    h5py), as a failing disk or a bad copy would; returns the chunk's byte range."""
+    with h5py.File(path, "r") as f:
+        ds = f[dataset]
+        info = ds.id.get_chunk_info_by_coord((row,) + (0,) * (ds.ndim - 1))
+    data = bytearray(path.read_bytes())
+    data[info.byte_offset + info.size // 2] ^= 0x10
+    path.write_bytes(bytes(data))
+    return info.byte_offset, info.size
+
+
+def test_every_frame_dataset_and_checkpoint_carries_a_checksum(original):
+    with h5py.File(original, "r") as f:
+        names = list(per_frame_datasets(f)) + [f"checkpoint/slot0/{k}" for k in f["checkpoint/slot0"]]
+        assert all(f[name].fletcher32 for name in names + ["checkpoint/meta"]), names
+
+
+def test_a_flipped_bit_is_damage_naming_the_frame_and_recover_keeps_the_frames_that_verify(original, tmp_path):
+    bad = tmp_path / "flipped.h5"
+    bad.write_bytes(original.read_bytes())
+    flip_bit(bad, "fiber/X", 6)
+    digest = hashlib.sha256(bad.read_bytes()).hexdigest()
+    with open_run(bad) as run:
+        assert run.frames == 13  # the metadata is intact: the file opens
+        np.testing.assert_array_equal(run.tracers, open_run(original).tracers)  # other data reads
+        with pytest.raises(DamagedRunError, match=r"fiber/X frame 6 fails its checksum.*activefiber recover"):
+            run.fiber
+    out = tmp_path / "recovered.h5"
+    survived = recover(bad, out)
+    with h5py.File(original, "r") as f:  # the checkpoints the file holds whose frames all verify
+        meta = f["checkpoint/meta"][...]
+    kept = sorted(int(meta[s, 1]) for s in range(2) if meta[s, 0] == 1 and meta[s, 2] <= 6)
+    assert survived.intact == 6 and [ck["step"] for ck in survived.checkpoints] == kept
+    with open_run(out) as run:
+        assert run.frames == 6
+    assert_frames_equal_bitwise(out, original, 6)
+    assert hashlib.sha256(bad.read_bytes()).hexdigest() == digest  # the damaged file is never modified
+
+
+def test_resume_skips_a_checkpoint_that_fails_its_checksum(original, tmp_path):
+    bad = tmp_path / "flipped.h5"
+    bad.write_bytes(original.read_bytes())
+    with h5py.File(original, "r") as f:
+        meta = f["checkpoint/meta"][...]
+    newest = int(np.argmax(meta[:, 1]))
+    flip_bit(bad, f"checkpoint/slot{newest}/q", 0)
+    from activefiber.output import RunWriter
+    from activefiber._salvage import layout_of
+
+    with h5py.File(original, "r") as f:
+        layout, text = layout_of(f), f.attrs["scene"]
+    with pytest.warns(UserWarning, match=rf"checkpoint/slot{newest}/q row 0 fails its checksum.*step {int(meta[newest, 1])} is skipped"):
+        w = RunWriter(bad, layout, text, "v", resume=True)
+    assert w.checkpoint["step"] == int(meta[1 - newest, 1])
+    w.close()
+
+
+def test_a_run_file_rewritten_with_an_older_superblock_reads_and_resumes(original, tmp_path):
+    old = tmp_path / "old.h5"
+    with h5py.File(original, "r") as src, h5py.File(old, "w", libver="earliest") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name in src:
+            src.copy(src[name], dst, name=name)
+    assert old.read_bytes()[8] == 0  # superblock version 0: SWMR writing needs 3
+    with open_run(old) as a, open_run(original) as b:
+        assert a.frames == b.frames and a.fiber.tobytes() == b.fiber.tobytes()
+    truncated = Simulation(scene(old), output=old, resume=True, cache_dir=False)
+    truncated.run()
+    with open_run(old) as a, open_run(original) as b:
+        assert a.frames == 13
+        assert a.fiber.tobytes() == b.fiber.tobytes() and a.field("Q_mid").tobytes() == b.field("Q_mid").tobytes()
+
+
+@pytest.mark.parametrize("damage", ["no format_version", "empty layout"])
+def test_files_missing_part_of_the_format_are_refused_by_open_run_resume_and_recover(original, tmp_path, damage):
+    from activefiber.output import RunFormatError
+
+    path = tmp_path / "partial.h5"
+    if damage == "no format_version":
+        path.write_bytes(original.read_bytes())
+        with h5py.File(path, "r+") as f:
+            del f.attrs["format_version"]
+        match = "format_version attribute is missing"
+    else:
+        with h5py.File(path, "w", libver="latest") as f:
+            f.attrs.update(format="activefiber-run", format_version=2, scene=scene(path).to_toml())
+            f.create_group("frames")
+        match = "lacks frames/step, checkpoint/meta, checkpoint/slot0, checkpoint/slot1, time"
+    with pytest.raises(RunFormatError, match=match):
+        open_run(path)
+    with pytest.raises(RunFormatError, match=match):
+        Simulation(scene(path), output=path, resume=True, cache_dir=False).run()
+    with pytest.raises(RunFormatError, match=match):
+        recover(path, tmp_path / "out.h5")
+    p = subprocess.run([sys.executable, "-m", "activefiber", "run", str(tmp_path / "s.toml"), "-o", str(path), "--resume"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                       input=None) if (tmp_path / "s.toml").write_text(scene(path).to_toml()) else None
+    assert p.returncode == 2 and match.split(" ")[0] in p.stderr and "Traceback" not in p.stderr, p.stderr

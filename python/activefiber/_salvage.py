@@ -6,7 +6,9 @@ as recorded, the lost bytes reading as zeros) it opens, and then tells what surv
 are written in HDF5's latest format, whose metadata blocks are checksummed, so a block that lay
 past the cut fails its checksum and raises instead of being read; and each dataset's storage
 (its chunks' or its contiguous block's byte offset and size) says which frames lie wholly inside
-the bytes on disk. No byte past the cut is ever used as data.
+the bytes on disk. No byte past the cut is ever used as data. Files written with checksums
+(Fletcher-32 on every chunk, format 2 since they were added) also lose the frames from the
+first one whose chunk does not verify: a bit changed in place is damage, not data.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import h5py
 import numpy as np
 
 from .output import (DamagedRunError, OutputExistsError, RunFormatError, RunWriter, _end_of_file_address,
-                     check_format, prepare_path, series_names, time_name)
+                     _hdf5_reason, check_format, first_bad_row, prepare_path, series_names, time_name)
 
 #: What h5py raises when HDF5 meets a block it cannot read (a failed checksum, a missing object).
 _UNREADABLE = (OSError, RuntimeError, KeyError, ValueError)
@@ -145,6 +147,9 @@ def _intact_frames(f: h5py.File, size: int) -> tuple[int, int]:
     intact = recorded
     for name in names:
         intact = rows_inside(f[name], size, intact)
+    for name in names:  # then every byte of those rows must verify (Fletcher-32 where present)
+        bad = first_bad_row(f[name], intact)
+        intact = intact if bad is None else bad
     steps = f["frames/step"][:intact]
     incomplete = np.flatnonzero(steps < 0)  # a frame whose step was never written
     return recorded, int(incomplete[0]) if incomplete.size else intact
@@ -177,7 +182,7 @@ def _surviving_checkpoints(f: h5py.File, size: int, intact: int) -> list:
             group = f[f"checkpoint/slot{slot}"]
             if valid != 1 or frames > intact:
                 continue
-            if all(all_inside(group[name], size) for name in group):
+            if all(all_inside(group[name], size) and first_bad_row(group[name]) is None for name in group):
                 out.append({"slot": slot, "step": int(step), "frames": int(frames), "time": float(time)})
     except _UNREADABLE:
         return []
@@ -214,8 +219,7 @@ def survey(path) -> Survey:
 
 def _reason(error: Exception) -> str:
     """HDF5's reason, without the call that met it: "HDF5: incorrect metadata checksum ..."."""
-    text = str(error)
-    return "HDF5: " + (text[text.find("(") + 1:text.rfind(")")] if "(" in text else (text or type(error).__name__))
+    return "HDF5: " + _hdf5_reason(error)
 
 
 def _strings_or_values(ds: h5py.Dataset) -> np.ndarray:

@@ -29,6 +29,7 @@ survive; :func:`recover` copies those into a new run file.
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
@@ -101,9 +102,8 @@ class DamagedRunError(ValueError):
 _SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
-def _end_of_file_address(path: Path) -> tuple[int, int, bool] | None:
-    """(superblock offset, end-of-file address, a writer holds the file) from the HDF5
-    superblock, or None if unknown."""
+def _superblock(path: Path) -> tuple[int, bytes] | None:
+    """(offset, first 64 bytes) of the HDF5 superblock, or None if the file has none."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         base = 0
@@ -111,10 +111,18 @@ def _end_of_file_address(path: Path) -> tuple[int, int, bool] | None:
             f.seek(base)
             head = f.read(64)
             if head[:8] == _SIGNATURE:
-                break
+                return base, head
             base = 512 if base == 0 else 2 * base
-        else:
-            return None
+    return None
+
+
+def _end_of_file_address(path: Path) -> tuple[int, int, bool] | None:
+    """(superblock offset, end-of-file address, a writer holds the file) from the HDF5
+    superblock, or None if unknown."""
+    found = _superblock(path)
+    if found is None:
+        return None
+    base, head = found
     version = head[8]
     offsets = head[13] if version < 2 else head[9]
     if offsets not in (4, 8):
@@ -158,6 +166,46 @@ def check_intact(path) -> None:
                           f"{survived.describe()}. {todo[0].upper()}{todo[1:]}")
 
 
+def first_bad_row(ds: h5py.Dataset, rows: int | None = None) -> int | None:
+    """The first of the leading ``rows`` rows (first-axis entries) of ``ds`` whose chunk fails
+    to read (a checksum that does not verify), or None if all read. A chunk is read at a time."""
+    rows = (ds.shape[0] if ds.ndim else 1) if rows is None else rows
+    if not ds.ndim:
+        try:
+            ds[()]
+            return None
+        except OSError:
+            return 0
+    step = ds.chunks[0] if ds.chunks else max(rows, 1)
+    for start in range(0, rows, step):
+        try:
+            ds[start:min(start + step, rows)]
+        except OSError:
+            return start
+    return None
+
+
+def verified_read(path, ds: h5py.Dataset, rows: int | None = None) -> np.ndarray:
+    """``ds[:rows]`` (all of it when None), or :class:`DamagedRunError` naming the dataset and
+    the first frame (row) whose data fails its Fletcher-32 checksum: bytes changed on disk
+    after they were written (a failing disk, a bad copy) are damage, never data."""
+    try:
+        return ds[...] if rows is None else ds[:rows]
+    except OSError as e:
+        bad = first_bad_row(ds, rows)
+        if bad is None:
+            raise
+        where = f"frame {bad}" if ds.name.lstrip("/") in series_names(ds.file) else f"row {bad}"
+        raise DamagedRunError(f"{path}: damaged: {ds.name.lstrip('/')} {where} fails its checksum (its bytes changed "
+                              f"on disk after they were written: HDF5: {_hdf5_reason(e)}). `activefiber recover "
+                              f"{path} -o RECOVERED.h5` copies the frames that verify into a new run file") from None
+
+
+def _hdf5_reason(error: Exception) -> str:
+    text = str(error)
+    return text[text.find("(") + 1:text.rfind(")")] if "(" in text else (text or type(error).__name__)
+
+
 def recover(path, out, overwrite: bool = False):
     """Copy the intact frames and checkpoints of a damaged (cut) run file into a new run file.
 
@@ -172,36 +220,132 @@ def recover(path, out, overwrite: bool = False):
     return _recover(path, out, overwrite=overwrite)
 
 
+#: What every run file holds whatever its scene (format 1 keeps its times in /frames/time).
+REQUIRED = ("frames/step", "checkpoint/meta", "checkpoint/slot0", "checkpoint/slot1")
+
+
 def check_format(path, f: h5py.File) -> None:
-    """Raise :class:`RunFormatError` unless ``f`` is a run file of a format this version reads."""
+    """Raise :class:`RunFormatError` unless ``f`` is a run file of a format this version reads,
+    with its format version and every part of the layout that all run files have."""
     if f.attrs.get("format") != FORMAT:
         raise RunFormatError(f"{path}: not an activefiber run file")
-    version = int(f.attrs["format_version"])
+    raw = f.attrs.get("format_version")
+    try:
+        version = int(raw)
+    except (TypeError, ValueError):
+        raise RunFormatError(f"{path}: not an activefiber run file: its format_version attribute is "
+                             f"{'missing' if raw is None else repr(raw)}; allowed: an integer from 1 to "
+                             f"{FORMAT_VERSION}") from None
     if version > FORMAT_VERSION:
         raise RunFormatError(f"{path}: written in run-file format {version} by a newer activefiber; "
                              f"this version reads formats 1 to {FORMAT_VERSION}: upgrade activefiber")
+    missing = [name for name in REQUIRED + ("time" if version >= 2 else "frames/time",) if name not in f]
+    if missing:
+        raise RunFormatError(f"{path}: not a complete activefiber run file: it lacks {', '.join(missing)} "
+                             f"(format {version} has them all)")
 
 
 class OutputExistsError(FileExistsError):
     """The output file exists and neither resume nor overwrite was asked for."""
 
 
+class RunInUseError(OutputExistsError):
+    """Another process is writing the run file: a second writer is refused at once."""
+
+
+class RunWriteError(OSError):
+    """Writing a frame or a checkpoint failed (a full disk, a quota, a file-size limit): the
+    run stops; every frame and checkpoint written before it is kept."""
+
+
+def _seal(path: Path) -> None:
+    """Replace every descriptor this process holds on ``path`` by a read-only one, so that no
+    later write (HDF5's flushes, its close at exit) reaches the file. HDF5's own handle of the
+    descriptor is not used: after a failed write h5py may not give it."""
+    target = os.path.realpath(path)
+    read_only = os.open(path, os.O_RDONLY)
+    try:
+        for name in os.listdir("/proc/self/fd"):
+            fd = int(name)
+            if fd == read_only:
+                continue
+            try:
+                if os.path.realpath(f"/proc/self/fd/{fd}") == target:
+                    os.dup2(read_only, fd)
+            except OSError:
+                pass
+    finally:
+        os.close(read_only)
+
+
+def _lock_path(path: Path) -> Path:
+    return path.with_name(path.name + ".lock")
+
+
+class _WriterLock:
+    """An exclusive ``flock`` on ``OUT.lock`` held while a writer has ``OUT`` open, with the
+    holder's pid in it. HDF5's own lock cannot serve: it is lifted once the file is in SWMR
+    mode (so readers can open it), and a live writer's file then looks like a killed writer's,
+    which a resume rewrites. The kernel releases the lock when its process dies (``kill -9``
+    included), so a killed writer never blocks a resume."""
+
+    def __init__(self, path: Path):
+        import fcntl
+
+        self.path = _lock_path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(self.fd, 32, 0).decode(errors="replace").strip() or "another"
+            os.close(self.fd)
+            raise RunInUseError(f"{path}: process {holder} is writing it; allowed: one writer per run file (wait "
+                                "for it to finish, or stop it, then --resume); open_run reads it meanwhile") from None
+        os.ftruncate(self.fd, 0)
+        os.pwrite(self.fd, str(os.getpid()).encode(), 0)
+
+    def release(self):
+        if self.fd is not None:
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+            os.close(self.fd)  # closing releases the lock
+            self.fd = None
+
+
+def check_not_in_use(path) -> None:
+    """Raise :class:`RunInUseError` if another process is writing the run file ``path``."""
+    path = Path(path)
+    if _lock_path(path).exists():
+        _WriterLock(path).release()
+
+
 def _open_for_append(path: Path) -> h5py.File:
-    """Open an existing run file for writing; a file left by a killed SWMR writer is first
-    rewritten from a SWMR read (HDF5 refuses to reopen it for writing otherwise)."""
+    """Open an existing run file for writing. A file left by a killed SWMR writer (HDF5 refuses
+    to reopen it for writing), or rewritten with an older superblock than SWMR writing needs
+    (version 3, HDF5 1.10: by h5repack or another HDF5 configuration), is first rewritten from a
+    read; a file that is not a run file is refused before anything is rewritten."""
     if not h5py.is_hdf5(path):
         raise RunFormatError(f"{path}: not an activefiber run file (not even HDF5)")
-    try:
-        return h5py.File(path, "r+", libver="latest")
-    except OSError:
-        tmp = path.with_name(path.name + ".recovering")
-        with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+    found = _superblock(path)
+    swmr_ready = found is not None and found[1][8] >= 3
+    if swmr_ready:
+        try:
+            return h5py.File(path, "r+", libver="latest")
+        except OSError:
+            pass
+    tmp = path.with_name(path.name + ".recovering")
+    with h5py.File(path, "r", libver="latest", swmr=swmr_ready) as src:
+        check_format(path, src)
+        with h5py.File(tmp, "w", libver="latest") as dst:
             for key, value in src.attrs.items():
                 dst.attrs[key] = value
             for name in src:
                 src.copy(src[name], dst, name=name)
-        os.replace(tmp, path)
-        return h5py.File(path, "r+", libver="latest")
+    os.replace(tmp, path)
+    return h5py.File(path, "r+", libver="latest")
 
 
 class RunWriter:
@@ -222,22 +366,40 @@ class RunWriter:
     code_version : str
     resume : bool
         Reopen an existing file and continue after its newest valid checkpoint.
+    checksums : bool
+        A Fletcher-32 checksum on every chunk of every dataset of a new file (default), so a
+        bit changed on disk reads as damage, not as data (cost: ``benchmarks/results/
+        run_file_checksums.md``). False only for that benchmark's baseline.
     """
 
-    def __init__(self, path, layout, scene_toml: str, code_version: str, resume: bool = False):
+    def __init__(self, path, layout, scene_toml: str, code_version: str, resume: bool = False,
+                 checksums: bool = True):
         self.path = Path(path)
         self.layout = layout
+        self.checksums = checksums
         self.time_name = "time"
+        self.broken = False  # a write failed: nothing more is written (see _guard)
+        self._lock = _WriterLock(self.path)
+        try:
+            self._open(scene_toml, code_version, resume)
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _open(self, scene_toml, code_version, resume):
         if resume:
             check_intact(self.path)
             self.f = _open_for_append(self.path)
-            self._check_compatible(scene_toml)
-            self.time_name = time_name(self.f)  # a format-1 file keeps its layout
-            self.checkpoint = self._latest_checkpoint()
-            if self.checkpoint is None:
+            try:
+                self._check_compatible(scene_toml)
+                self.time_name = time_name(self.f)  # a format-1 file keeps its layout
+                self.checkpoint = self._latest_checkpoint()
+                if self.checkpoint is None:
+                    raise NoCheckpointError(f"{self.path}: no complete checkpoint to resume from")
+                self._truncate(self.checkpoint["frames"])
+            except BaseException:
                 self.f.close()
-                raise NoCheckpointError(f"{self.path}: no complete checkpoint to resume from")
-            self._truncate(self.checkpoint["frames"])
+                raise
         else:
             # built under a temporary name and moved into place once in SWMR mode, so a reader
             # polling for the file never finds it locked or half-created
@@ -253,7 +415,8 @@ class RunWriter:
     # ---- creation ---------------------------------------------------------------------------
     def _series(self, name, shape, dtype="f8", fill=np.nan):
         return self.f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
-                                     chunks=(1 if shape else 256, *shape), fillvalue=fill)
+                                     chunks=(1 if shape else 256, *shape), fillvalue=fill,
+                                     fletcher32=self.checksums)
 
     def _create(self, scene_toml, code_version):
         f, lay = self.f, self.layout
@@ -282,11 +445,12 @@ class RunWriter:
                 # storage allocated now, before SWMR mode: space allocated later (at the first
                 # checkpoint) lies past the end of file a concurrent reader has cached, and
                 # opening the dataset then fails with "invalid dataset size"
-                g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype))
+                g.create_dataset(name, data=np.zeros(tuple(shape), dtype=dtype), fletcher32=self.checksums)
             # the engine's carried state (its size is the engine's business): chunked and
             # resizable, which SWMR mode allows to grow
-            g.create_dataset("carried", shape=(0,), maxshape=(None,), chunks=(1 << 16,), dtype="f8")
-        ck.create_dataset("meta", data=np.zeros((2, 4)))
+            g.create_dataset("carried", shape=(0,), maxshape=(None,), chunks=(1 << 16,), dtype="f8",
+                             fletcher32=self.checksums)
+        ck.create_dataset("meta", data=np.zeros((2, 4)), fletcher32=self.checksums)
         f.flush()
 
     def _attach_dimensions(self):
@@ -334,12 +498,64 @@ class RunWriter:
 
     def write_frame(self, step: int, time: float, data: dict) -> None:
         """Append one frame; ``data`` maps dataset names (e.g. ``"fiber/X"``) to values.
-        ``frames/step`` is written last so a partly written frame is never counted."""
-        for name, value in data.items():
-            self._append(name, value)
-        self._append(self.time_name, time)
-        self._append("frames/step", step)
-        self.f.flush()
+        ``frames/step`` is written last, after the frame's data is flushed, so a partly written
+        frame is never counted: with one flush for both, a write that failed for want of space
+        (measured: a file-size limit during frame 6) left the small step's chunk written and
+        the large fields' chunks not, a counted frame without its data."""
+        frame = self.frames
+        need = sum(np.asarray(v).nbytes for v in data.values()) + 16
+        with self._guard(lambda: f"frame {frame} (step {step})", need):
+            for name, value in data.items():
+                self._append(name, value)
+            self._append(self.time_name, time)
+            self.f.flush()
+            self._append("frames/step", step)
+            self.f.flush()
+
+    #: Bytes a write may add to the file beyond its data (chunk index and metadata blocks).
+    METADATA_MARGIN = 1 << 16
+
+    def _room(self) -> float:
+        """Bytes the file may still grow by: the file system's free space for this user and the
+        process's file-size limit (what a quota or `ulimit -f` sets)."""
+        import resource
+
+        st = os.statvfs(self.path)
+        room = float(st.f_bavail * st.f_frsize)
+        limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        if limit != resource.RLIM_INFINITY:
+            room = min(room, float(limit - self.path.stat().st_size))
+        return room
+
+    @contextmanager
+    def _guard(self, what, need: int = 0):
+        """Turn a failed write into :class:`RunWriteError` and make sure nothing more is written.
+
+        HDF5 reports a full disk, a quota or a file-size limit as a RuntimeError (or OSError)
+        from the write or the flush, and then, in its state after the failure, a later flush or
+        the close at exit (measured: a segmentation fault) may write a frame's step without its
+        data. So the file's descriptor is replaced at once by a read-only one: no byte reaches
+        the file after the failure, which is left as a killed writer leaves it (every frame and
+        checkpoint flushed before it readable, ``--resume`` continuing from the newest one)."""
+        if self.broken:
+            raise RunWriteError(f"{self.path}: an earlier write failed; nothing more is written")
+        before = self.frames  # flushed by the previous write
+        kept = f"frames 0..{before - 1}" if before > 1 else "frame 0" if before == 1 else "no frame"
+        todo = (f"The run stops; {kept} and the newest checkpoint are kept: free space, then --resume continues "
+                "the run")
+        # refused before HDF5 writes a byte when the room is known to be short: after a failed
+        # write HDF5's state is broken (its close at exit crashed the process, measured)
+        room = self._room()
+        if room < need + self.METADATA_MARGIN:
+            raise RunWriteError(f"{self.path}: no space to write {what()}: {max(room, 0):.0f} bytes left for the file "
+                                f"(free space, quota or file-size limit), {need + self.METADATA_MARGIN} needed. {todo}")
+        try:
+            yield
+        except (OSError, RuntimeError) as e:
+            self.broken = True
+            _seal(self.path)
+            raise RunWriteError(f"{self.path}: writing {what()} failed (HDF5: {_hdf5_reason(e)}): the disk is full, "
+                                f"a quota or a file-size limit is reached, or the storage failed. {todo}") from None
 
     def _truncate(self, frames: int):
         for name in series_names(self.f):
@@ -348,17 +564,34 @@ class RunWriter:
 
     # ---- checkpoints ------------------------------------------------------------------------
     def _latest_checkpoint(self):
-        meta = self.f["checkpoint/meta"][...]
-        valid = [i for i in range(2) if meta[i, 0] == 1]
+        """The newest valid checkpoint whose data verifies; one that fails its checksum is
+        skipped for the other slot, with a warning; DamagedRunError if none verifies."""
+        import warnings
+
+        meta = verified_read(self.path, self.f["checkpoint/meta"])
+        valid = sorted((i for i in range(2) if meta[i, 0] == 1), key=lambda i: -meta[i, 1])
         if not valid:
             return None
-        slot = max(valid, key=lambda i: meta[i, 1])
-        g = self.f[f"checkpoint/slot{slot}"]
-        return {"step": int(meta[slot, 1]), "frames": int(meta[slot, 2]), "time": float(meta[slot, 3]),
-                "state": {k: g[k][...] for k in g}}
+        for slot in valid:
+            g = self.f[f"checkpoint/slot{slot}"]
+            try:
+                state = {k: verified_read(self.path, g[k]) for k in g}
+            except DamagedRunError as e:
+                warnings.warn(f"{e}; the checkpoint at step {int(meta[slot, 1])} is skipped", stacklevel=3)
+                continue
+            return {"step": int(meta[slot, 1]), "frames": int(meta[slot, 2]), "time": float(meta[slot, 3]),
+                    "state": state}
+        raise DamagedRunError(f"{self.path}: damaged: no checkpoint verifies; `activefiber recover {self.path} -o "
+                              "RECOVERED.h5` copies the frames that do, or use --overwrite to start the run again")
 
     def write_checkpoint(self, step: int, time: float, state: dict) -> None:
         """Write the exact state into the older slot; the slot is marked invalid while it is written."""
+        slots = self.f["checkpoint/slot0"]
+        grows = sum(np.asarray(v).nbytes for k, v in state.items() if k in slots and slots[k].maxshape[0] is None)
+        with self._guard(lambda: f"the checkpoint at step {step}", grows):
+            self._write_checkpoint(step, time, state)
+
+    def _write_checkpoint(self, step: int, time: float, state: dict) -> None:
         meta = self.f["checkpoint/meta"]
         m = meta[...]
         invalid = [i for i in range(2) if m[i, 0] != 1]
@@ -378,7 +611,12 @@ class RunWriter:
 
     def close(self):
         if self.f.id.valid:
-            self.f.close()
+            try:
+                self.f.close()
+            except (OSError, RuntimeError):
+                if not self.broken:  # after a failed write the close fails on the read-only descriptor
+                    raise
+        self._lock.release()
 
 
 class Run:
@@ -401,14 +639,22 @@ class Run:
             self.f.close()
             raise
         self.format_version = int(self.f.attrs["format_version"])
-        steps = self.f["frames/step"][...]
+        try:
+            steps = verified_read(self.path, self.f["frames/step"])
+        except DamagedRunError:
+            self.f.close()
+            raise
         complete = np.flatnonzero(steps >= 0)
         self.frames = int(complete[-1] + 1) if complete.size else 0
         # a frame counts only if every series has its row
         for name in series_names(self.f):
             self.frames = min(self.frames, self.f[name].shape[0])
         self.steps = steps[: self.frames]
-        self.times = self.f[time_name(self.f)][: self.frames]
+        try:
+            self.times = verified_read(self.path, self.f[time_name(self.f)], self.frames)
+        except DamagedRunError:
+            self.f.close()
+            raise
 
     @property
     def scene(self):
@@ -421,7 +667,9 @@ class Run:
         return str(self.f.attrs["code_version"])
 
     def _read(self, name):
-        return self.f[name][: self.frames] if name in self.f else None
+        """The complete frames of dataset ``name`` (None if absent); a frame whose data fails its
+        checksum raises :class:`DamagedRunError` naming it."""
+        return verified_read(self.path, self.f[name], self.frames) if name in self.f else None
 
     @property
     def fiber(self):
@@ -518,6 +766,7 @@ def prepare_path(path, resume: bool, overwrite: bool) -> None:
         raise OutputExistsError(f"{path} exists: pass --resume to continue it or --overwrite to replace it")
     if resume and not path.exists():
         raise FileNotFoundError(f"{path}: nothing to resume")
+    check_not_in_use(path)  # before anything is removed: --overwrite of a live run is refused too
     stale = path.with_name(path.name + ".creating")  # left by a run killed while creating its file
     if stale.exists():
         stale.unlink()
