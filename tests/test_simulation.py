@@ -485,3 +485,51 @@ def test_a_fiber_stretched_beyond_max_stretch_stops_the_run_which_resumes_with_a
     with open_run(full) as a, open_run(cut) as b:
         np.testing.assert_array_equal(a.steps, b.steps)
         np.testing.assert_array_equal(a.fiber[-1], b.fiber[-1])
+
+
+CACHE_FULL = r'''
+import os, resource, signal, sys, warnings
+from activefiber import Scene, Simulation
+from activefiber.output import RunWriter
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG), as on a full disk
+created = RunWriter.__init__
+
+def then_limited(self, *args, **kwargs):  # once the run file exists: 300 kB more, less than a factor file
+    created(self, *args, **kwargs)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (os.path.getsize(self.path) + 300_000, resource.RLIM_INFINITY))
+
+RunWriter.__init__ = then_limited
+scene = Scene.from_toml(open(sys.argv[1]).read())
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    sim = Simulation(scene, output=sys.argv[2], cache_dir=sys.argv[3]).build()
+    print("\n".join(str(w.message) for w in caught))
+    print("dim", sim.stepper.info["stokes"]["dim"])
+'''
+
+
+def test_a_cache_folder_that_cannot_take_the_factors_leaves_them_in_memory_and_says_so(tmp_path):
+    # a sphere scene that forms both factors, in seconds; reference: the same run with no cache
+    scene = tiny("quickstart", tmp_path, steps=4)
+    d = scene.to_dict()
+    d["output"].update(every=2, checkpoint_every=2)
+    d["domain"]["marker_spacing"] = 1.25  # about 130 markers: a Stokes factor file of some 600 kB
+    scene = Scene.from_dict(d)
+    reference = Simulation(scene, output=tmp_path / "ref.h5", cache_dir=False).run()
+    # read-only in effect (even for root): the cache folder's parent is a regular file
+    (tmp_path / "a-file").write_text("")
+    with pytest.warns(UserWarning, match=r"sphere stokes factor: not cached: .*cannot create the folder.*"
+                                         r"this run goes on with the factor in memory"):
+        path = Simulation(scene, output=tmp_path / "ro.h5", cache_dir=tmp_path / "a-file" / "cache").run()
+    # full: the factor file (4 dim² bytes, more than 300 kB) does not fit in what the disk has left
+    (tmp_path / "s.toml").write_text(scene.to_toml())
+    p = subprocess.run([sys.executable, "-c", CACHE_FULL, str(tmp_path / "s.toml"), str(tmp_path / "full.h5"),
+                        str(tmp_path / "full")], capture_output=True, text=True, timeout=300)
+    out = p.stdout
+    assert p.returncode == 0 and "stokes factor: not cached" in out and "cannot write" in out and "in memory" in out, \
+        out + p.stderr[-2000:]
+    assert 4 * int(out.split("dim ")[1]) ** 2 > 300_000  # the factor file would not have fitted
+    assert not list((tmp_path / "full").glob("*.tmp-*"))  # the partial cache file is removed
+    with open_run(path) as a, open_run(reference) as b:
+        assert a.frames == b.frames == 3
+        assert a.field("Q_mid").tobytes() == b.field("Q_mid").tobytes() and a.fiber.tobytes() == b.fiber.tobytes()
