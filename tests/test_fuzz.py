@@ -200,6 +200,77 @@ API_MORE = textwrap.dedent(r'''
 ''')
 
 
+# Scene files as a slip of the hand or a broken tool leaves them: the built-in scenes' text with a
+# character deleted, inserted or doubled, a line moved above every header, tables nested
+# thousands deep, a value replaced by a hostile one, a file cut short, binary bytes, nothing.
+# Each is loaded from a file, as `activefiber run FILE` does.
+SCENE_FILES = textwrap.dedent(r'''
+    import json, os, random, tempfile
+    from activefiber import Scene
+    from activefiber.errors import SceneError
+    from activefiber.scene import builtin_names
+    from importlib import resources
+
+    rng = random.Random(34)
+    texts = [resources.files("activefiber").joinpath("scenes", f"{n}.toml").read_text() for n in builtin_names()]
+    INSERT = ["[", "]", "=", '"', "{", "}", ".", "\n", "#", "\x00", "é", "'", ",", "0", "-", "e", " "]
+    HOSTILE = ["nan", "inf", "-inf", "1e400", "0x10", '"x"', "[]", "{}", "true", "1979-05-27", "9" * 400, '"' + "y" * 5000 + '"']
+
+    def mutate(text):
+        kind = rng.randrange(9)
+        lines = text.splitlines()
+        if kind == 0 and text:
+            i = rng.randrange(len(text))
+            return text[:i] + text[i + 1:], "delete"
+        if kind == 1:
+            i = rng.randrange(len(text) + 1)
+            return text[:i] + rng.choice(INSERT) + text[i:], "insert"
+        if kind == 2 and lines:
+            i = rng.randrange(len(lines))
+            return "\n".join(lines[:i + 1] + [lines[i]] + lines[i + 1:]), "double"
+        if kind == 3:
+            fields = [l for l in lines if "=" in l and not l.startswith("#")]
+            return (rng.choice(fields) + "\n" + text) if fields else "", "above headers"
+        if kind == 4:
+            depth = rng.choice([10, 1000, 20000])
+            return rng.choice(["[" + ".".join(["t"] * depth) + "]\nx = 1", "a = " + "{b = " * depth + "1" + "}" * depth,
+                               "a = " + "[" * depth + "]" * depth]), "nested"
+        if kind == 5:
+            fields = [i for i, l in enumerate(lines) if "=" in l and not l.startswith("#")]
+            if fields:
+                i = rng.choice(fields)
+                lines[i] = lines[i].split("=")[0] + "= " + rng.choice(HOSTILE)
+            return "\n".join(lines), "hostile value"
+        if kind == 6:
+            return text[: rng.randrange(len(text) + 1)], "cut"
+        if kind == 7:
+            return bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))), "binary"
+        return rng.choice(["", "\n", "# nothing\n", 'name = "x"\n']), "empty"
+
+    tmp = tempfile.mkdtemp()
+    out = {"cases": 0, "refused": 0, "valid": 0, "bad": [], "kinds": {}}
+    for case in range(300):
+        text, kind = mutate(rng.choice(texts))
+        path = os.path.join(tmp, f"case{case}.toml")
+        with open(path, "wb") as f:
+            f.write(text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass"))
+        out["cases"] += 1
+        out["kinds"][kind] = out["kinds"].get(kind, 0) + 1
+        try:
+            Scene.load(path)
+            out["valid"] += 1
+        except SceneError as e:
+            out["refused"] += 1
+            msg = str(e)
+            unnamed = [p for p in e.problems if p[0] is None and "nothing to simulate" not in p[2]]
+            if "problem(s) in the scene" not in msg or unnamed or len(msg) > 20000:
+                out["bad"].append((kind, msg[:300]))
+        except Exception as e:
+            out["bad"].append((kind, f"{type(e).__name__}: {str(e)[:200]}"))
+    print(json.dumps(out))
+''')
+
+
 def run_batch(code):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, f"the batch process died (exit {p.returncode}): {p.stderr[-2000:]}"
@@ -222,3 +293,9 @@ def test_300_malformed_calls_of_the_other_public_functions_each_raise_a_document
     out = run_batch(API_MORE)
     assert out["cases"] == 300 and out["called"] and out["bad"] == [], out["bad"][:5]
     assert out["refused"] > 150
+
+
+def test_300_mutated_scene_files_are_each_refused_naming_the_file_or_a_field_or_accepted():
+    out = run_batch(SCENE_FILES)
+    assert out["cases"] == 300 and out["bad"] == [], out["bad"][:5]
+    assert len(out["kinds"]) == 9 and out["refused"] > 100, out

@@ -88,6 +88,8 @@ def test_wrong_types_are_named():
         Scene.from_dict({"domain": {"n": 32.5}})
     with pytest.raises(SceneError, match="fiber.enabled = 'yes': must be a boolean"):
         Scene.from_dict({"fiber": {"enabled": "yes"}})
+    with pytest.raises(SceneError, match="fiber.E = .*: must be a finite number"):  # found by the fuzz test
+        Scene.from_dict({"fiber": {"E": 9 ** 400}})
 
 
 def test_unknown_builtin_lists_the_available_ones():

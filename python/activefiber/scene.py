@@ -235,7 +235,12 @@ def _type_ok(value, typ) -> bool:
     if typ is int:
         return isinstance(value, int) and not isinstance(value, bool)
     if typ is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            return False
+        try:
+            return math.isfinite(float(value))
+        except OverflowError:  # an integer of hundreds of digits: beyond every float
+            return False
     if typ is str:
         return isinstance(value, str)
     if typ is tuple:
