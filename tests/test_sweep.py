@@ -94,3 +94,52 @@ def test_a_killed_sweep_resumes_its_interrupted_runs(tmp_path):
 def test_a_failing_point_is_reported_with_its_error_not_raised(tmp_path):
     result = _run_point("this is = not [ a scene", str(tmp_path / "x.h5"), 1)
     assert result["state"] == "failed" and "SceneError" in result["error"]
+
+
+def test_a_worker_lost_mid_point_is_retried_and_the_summary_is_complete(tmp_path):
+    import threading
+
+    from distributed import Client, LocalCluster
+
+    from activefiber import Scene, Simulation
+
+    (tmp_path / "s.toml").write_text(SWEEP.format(steps=600))
+    sweep = Sweep.load(tmp_path / "s.toml")
+    out = tmp_path / "out"
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    client = Client(cluster)
+    result = {}
+    try:
+        thread = threading.Thread(target=lambda: result.update(states=run(sweep, out, scheduler=cluster.scheduler_address)))
+        thread.start()
+        victim, deadline = None, time.time() + 180
+        while victim is None and time.time() < deadline:  # a run past its first checkpoint, unfinished
+            time.sleep(0.3)
+            for worker, keys in client.processing().items():
+                for key in keys:
+                    name = key.split("-", 1)[1].rsplit("-", 1)[0]
+                    try:
+                        with open_run(out / f"{name}.h5") as r:
+                            if 100 < r.steps[-1] < 500:
+                                victim = (worker, name)
+                    except (OSError, ValueError, IndexError):
+                        pass
+        assert victim is not None, "no point got going within three minutes"
+        pid = client.run(os.getpid, workers=[victim[0]])[victim[0]]
+        os.kill(pid, signal.SIGKILL)  # the worker dies mid-point; its nanny starts a new one
+        thread.join(timeout=600)
+        assert not thread.is_alive()
+    finally:
+        client.close()
+        cluster.close()
+    assert set(result["states"].values()) == {"finished"}
+    rows = (out / "summary.csv").read_text().splitlines()
+    assert len(rows) == 5 and all(",finished," in row for row in rows[1:])
+    # the retried point resumed from its checkpoint: equal to an uninterrupted run bit for bit
+    point = next(p for p in sweep.points if p.name == victim[1])
+    reference = Simulation(Scene.from_toml(sweep.scene(point, out).to_toml()), output=tmp_path / "ref.h5",
+                           cache_dir=False).run()
+    with open_run(out / f"{victim[1]}.h5") as a, open_run(reference) as b:
+        assert a.frames == b.frames == 121
+        for name in ("diagnostics/order_mean", "diagnostics/max_u", "time", "frames/step"):
+            assert a.f[name][...].tobytes() == b.f[name][...].tobytes(), name

@@ -15,7 +15,11 @@ Each point is a normal run file ``DIR/NAME.h5`` named by its parameters (``beta0
 with its scene in ``DIR/scenes/NAME.toml``; ``DIR/sweep.json`` holds the expanded points and
 their states, ``DIR/summary.csv`` one row per run (the parameters, then the final value and the
 time average of every diagnostic). Running the same sweep again skips finished runs and resumes
-interrupted ones; a failed point is recorded with its error and does not stop the others.
+interrupted ones; a failed point is recorded with its error and does not stop the others. A
+worker lost in the middle of a point (killed, out of memory) is replaced by its nanny and dask
+runs the point again on a worker, which resumes its run file from the newest checkpoint (the
+result equals an uninterrupted run bit for bit); a point whose workers die more often than dask
+retries a task is recorded as failed, with the others' summary complete.
 
 Runs execute on a ``dask.distributed`` cluster: a local one by default (one run per worker
 process, workers × threads fitted to the machine's cores), or an existing scheduler. Needs
@@ -231,7 +235,10 @@ def run(sweep: Sweep, directory, scheduler: str | None = None, workers: int | No
             done = 0
             for fut in as_completed(futures):
                 p = futures[fut]
-                result = fut.result()
+                try:
+                    result = fut.result()
+                except Exception as e:  # noqa: BLE001 -- its worker died more often than dask retries a task
+                    result = {"state": "failed", "error": f"{type(e).__name__}: {e}", "seconds": math.nan}
                 done += 1
                 record[p.name].update(result)
                 _save_record(directory, record)
