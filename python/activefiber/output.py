@@ -41,6 +41,12 @@ FORMAT = "activefiber-run"
 FORMAT_VERSION = 2
 
 
+#: HDF5 object versions a new run file is written in: those of HDF5 1.10, the oldest that SWMR
+#: needs. ParaView 5.11 (HDF5 1.10.8) reads the frames through the virtual datasets of the
+#: sidecar; with the newest versions of HDF5 2.0 its reader returned NaN for every dataset that
+#: carries a checksum (a filter pipeline of a newer version).
+WRITE_LIBVER = ("v110", "v110")
+
 #: The groups holding one row per frame.
 SERIES_GROUPS = ("frames", "fiber", "tracers", "fields", "diagnostics", "timings")
 
@@ -339,7 +345,7 @@ def _open_for_append(path: Path) -> h5py.File:
     tmp = path.with_name(path.name + ".recovering")
     with h5py.File(path, "r", libver="latest", swmr=swmr_ready) as src:
         check_format(path, src)
-        with h5py.File(tmp, "w", libver="latest") as dst:
+        with h5py.File(tmp, "w", libver=WRITE_LIBVER) as dst:
             for key, value in src.attrs.items():
                 dst.attrs[key] = value
             for name in src:
@@ -405,7 +411,7 @@ class RunWriter:
             # polling for the file never finds it locked or half-created
             self.path.parent.mkdir(parents=True, exist_ok=True)
             creating = self.path.with_name(self.path.name + ".creating")
-            self.f = h5py.File(creating, "w", libver="latest")
+            self.f = h5py.File(creating, "w", libver=WRITE_LIBVER)
             self._create(scene_toml, code_version)
             self.checkpoint = None
         self.f.swmr_mode = True
