@@ -200,3 +200,17 @@ def test_hydrodynamic_radius_in_grid_spacings_does_not_depend_on_the_grid():
     assert ib.hydrodynamic_radius("bkp6", g) / g.h == pytest.approx(ib.hydrodynamic_radius("bkp6"), rel=2e-4)
     with pytest.raises(ValueError, match="n = 4 is not allowed"):
         ib.hydrodynamic_radius("bkp6", PeriodicGrid(4, 1.0))
+
+
+def test_kernel_refuses_complex_and_non_finite_offsets_naming_the_element():
+    from activefiber import ib
+
+    phi = ib.kernel("bkp6")
+    r = np.array([[0.0, 0.5], [1.5, np.nan]])
+    with pytest.raises(ValueError, match=r"r: element \(1, 1\) is nan; expected finite values"):
+        phi(r)
+    with pytest.raises(ValueError, match="r: complex values are not allowed"):
+        phi(np.array([0.5 + 1j]))
+    with pytest.raises(ValueError, match=r"r: element \(0,\) is inf"):
+        ib.kernel("peskin4")(np.array([np.inf]))
+    assert phi(0.0) == pytest.approx(phi(np.array([0.0]))[0])  # finite input still works

@@ -16,6 +16,9 @@ DEFAULT_MARKER_INSET_H: float
 MARKER_SETS: list[str]
 DEFAULT_MARKERS: str
 FIBER_DT_CONSTANTS: dict[str, tuple[float, float]]
+MEMORY_SHARE: float
+
+def require_memory(nbytes: float, what: str) -> None: ...
 
 def set_num_threads(n: int) -> None: ...
 def get_num_threads() -> int: ...

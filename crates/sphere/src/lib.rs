@@ -25,7 +25,7 @@ pub use cache::{CacheKey, FactorCache};
 use cache::Lookup;
 use constrained::mobility_factor;
 pub use constrained::{ConstrainedHelmholtz, ConstrainedStokes, FactorInfo};
-pub use domain::{DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
+pub use domain::{available_memory, DomainOptions, SphereDomain, DEFAULT_INSET_H, DEFAULT_SPACING_H, MAX_SPACING_H};
 pub use error::SphereError;
 pub use mobility::{form_with as form_mobility_with, Formation, Operator};
 pub use markers::{MarkerSet, Markers};
