@@ -103,14 +103,16 @@ def test_negative_values_are_refused_naming_the_field(name):
 
 
 def test_flow_that_does_not_converge_is_a_numerical_error_naming_the_step(tmp_path):
-    # Q aligned at 45° in the xy plane couples the shear mode u_y(x) through S_xyxy ≈ 0.2: with
-    # σ_b = 50 the iteration's factor is about (σ_b/15 - 50 · 0.2)/(1 + σ_b/15) < -1, it diverges
-    scene, sim = suspension_sim(tmp_path, "diverge", sigma_b=50.0, D_R=0.0)
-    x = (np.arange(N) + 0.5) * scene.domain.h - np.pi
-    q = np.zeros((6, N, N, N))
-    q[0], q[3], q[5] = 0.475, 0.475, 0.05
-    q[1] = 0.425 + 0.01 * np.cos(x)[:, None, None]
-    sim.stepper.set_state(0, 0.0, q)
+    # fully ordered Q with a random director in every cell and σ_b = 1e4: the constraint stress
+    # is a viscosity of 0 to ~σ_b/4 whose direction changes from cell to cell, so I − K has
+    # eigenvalues from 1 to ~1e3 over many modes, more than 10 Krylov directions resolve
+    from activefiber.tensors import SYM_INDEX
+
+    scene, sim = suspension_sim(tmp_path, "diverge", sigma_b=1e4, D_R=0.0)
+    d = np.random.default_rng(0).normal(size=(3, N, N, N))
+    d /= np.linalg.norm(d, axis=0)
+    q = np.stack([0.98 * d[i] * d[j] + (0.02 / 3 if i == j else 0.0) for i, j in SYM_INDEX])
+    sim.stepper.set_state(0, 0.0, np.ascontiguousarray(q))
     with pytest.raises(NumericalError, match="did not converge at step 1"):
         sim.stepper.run(3)
     sim.close()
