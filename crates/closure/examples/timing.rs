@@ -7,7 +7,9 @@
 //! read from the raw little-endian f64 file `QFILE` (shape (6, m), e.g. a checkpoint's `q`
 //! written with numpy's `tofile`). Prints the best of `REPS` (default 30) short batches (filters
 //! out preemption on a shared machine), in ns per point: the scalar eigen-decomposition and
-//! table, and `contract` (one A field) on 1 and 2 threads. `benchmarks/closure_instructions.py`
+//! table, `contract` (one A field) on 1 and 2 threads, and `contract_tensors` on the same points
+//! as full `(m, 3, 3)` tensors (the public `closure.contract`'s layout) on 1 and 2 threads.
+//! `benchmarks/closure_instructions.py`
 //! runs it under callgrind with `REPS=1` to count instructions per stage.
 use activefiber_closure::{sym_eigen, BinghamClosure, MomentTable};
 use std::time::Instant;
@@ -55,6 +57,14 @@ fn main() {
     let m = q.len() / 6;
     let a: Vec<f64> = (0..6 * m).map(|_| rnd()).collect();
     let mut out = vec![0.0; 6 * m];
+    let full = |x: &[f64]| -> Vec<f64> {
+        (0..m).flat_map(|p| {
+            let c = |i: usize, j: usize| x[activefiber_grid::SYM_COMPONENTS.iter().position(|&(a, b)| (a, b) == (i.min(j), i.max(j))).unwrap() * m + p];
+            [c(0, 0), c(0, 1), c(0, 2), c(1, 0), c(1, 1), c(1, 2), c(2, 0), c(2, 1), c(2, 2)]
+        })
+        .collect()
+    };
+    let (q9, a9, mut out9) = (full(&q), full(&a), vec![0.0; 9 * m]);
     let reps: usize = std::env::var("REPS").map(|r| r.parse().expect("REPS: a positive integer")).unwrap_or(30);
     let best = |f: &mut dyn FnMut()| {
         let mut best = f64::INFINITY;
@@ -92,14 +102,20 @@ fn main() {
         let t_all = best(&mut || {
             closure.contract(&q, &a, &mut out).unwrap();
         });
-        println!("ns/point, 1 thread: scalar eigen {t_eig:.1}, scalar table {t_tab:.1}, contract {t_all:.1} ({acc:.1})");
+        let t_tensors = best(&mut || {
+            closure.contract_tensors(&q9, &a9, &mut out9).unwrap();
+        });
+        println!("ns/point, 1 thread: scalar eigen {t_eig:.1}, scalar table {t_tab:.1}, contract {t_all:.1}, contract_tensors {t_tensors:.1} ({acc:.1})");
     });
     let pool2 = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     pool2.install(|| {
         let t2 = best(&mut || {
             closure.contract(&q, &a, &mut out).unwrap();
         });
-        println!("ns/point, 2 threads: contract {t2:.1}");
+        let t2_tensors = best(&mut || {
+            closure.contract_tensors(&q9, &a9, &mut out9).unwrap();
+        });
+        println!("ns/point, 2 threads: contract {t2:.1}, contract_tensors {t2_tensors:.1}");
     });
 }
 

@@ -18,7 +18,7 @@
 
 use crate::eigen::{sym_eigen_block, Eigen};
 use crate::error::ClosureError;
-use crate::layout::{check_lengths, check_tensors, load, store, Fields, Layout};
+use crate::layout::{check_lengths, check_tensors, gather_checked, load, scatter, store, Fields};
 use crate::simd::{array, Real};
 use crate::table::MomentTable;
 use rayon::prelude::*;
@@ -36,6 +36,11 @@ const CHUNK: usize = 2048;
 const BLOCK: usize = 8;
 /// The six components of a symmetric tensor field, in the grid's storage order.
 pub(crate) const PAIRS: [(usize, usize); 6] = activefiber_grid::SYM_COMPONENTS;
+thread_local! {
+    /// Each thread's structure-of-arrays copy of one chunk of full tensors (Q, A and the result,
+    /// `6 CHUNK` values each; 295 KB, within a core's L2), allocated on its first call.
+    static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 /// Stand-in for the lanes past the end of a field: the isotropic state (feasible).
 const FILL_Q: [f64; 6] = [1.0 / 3.0, 0.0, 0.0, 1.0 / 3.0, 0.0, 1.0 / 3.0];
 
@@ -73,7 +78,7 @@ impl BinghamClosure {
     pub fn contract_many(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let k = check_lengths(q, a, out)?;
         // The kernel never writes `q` without `write_back`.
-        Ok(self.run(Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: false, layout: Layout::Components }))
+        Ok(self.run(Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: false }))
     }
 
     /// As [`BinghamClosure::contract_many`], and every infeasible Q is replaced in `q` by its
@@ -82,13 +87,14 @@ impl BinghamClosure {
     /// `tr(S_B(Q):A) = Q:A` then holds exactly and `tr Q = 1` does not drift. One pass.
     pub fn contract_projecting(&self, q: &mut [f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let k = check_lengths(q, a, out)?;
-        Ok(self.run(Fields { q: q.as_mut_ptr(), a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: true, layout: Layout::Components }))
+        Ok(self.run(Fields { q: q.as_mut_ptr(), a: a.as_ptr(), out: out.as_mut_ptr(), m: q.len() / 6, k, write_back: true }))
     }
 
     /// `out = S_B(Q):A` on `m` full symmetric tensors as users hold them: `q`, `a` and `out`
     /// are `(m, 3, 3)` in C order (9 values per point). `q` and `a` must be finite and
     /// symmetric (checked, naming the first offending point); `out` is written in full.
-    /// Same kernel and bits as [`BinghamClosure::contract`], without repacking.
+    /// Same kernel and bits as [`BinghamClosure::contract`], run on a structure-of-arrays copy
+    /// of each chunk.
     pub fn contract_tensors(&self, q: &[f64], a: &[f64], out: &mut [f64]) -> Result<usize, ClosureError> {
         let m = q.len() / 9;
         for (name, len) in [("Q", q.len()), ("A", a.len()), ("out", out.len())] {
@@ -96,17 +102,33 @@ impl BinghamClosure {
                 return Err(ClosureError::Length { name, got: len, expected: 9 * m, points: m });
             }
         }
-        let f = Fields { q: q.as_ptr() as *mut f64, a: a.as_ptr(), out: out.as_mut_ptr(), m, k: 1, write_back: false, layout: Layout::Tensors };
-        // Each task checks its points just before the kernel reads them (still in cache), and the
-        // first offending point of the whole call is reported: the same error for any thread count.
-        let counts: Vec<Result<usize, ClosureError>> = (0..m.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|chunk| {
-                let (start, end) = (chunk * CHUNK, ((chunk + 1) * CHUNK).min(m));
-                check_tensors("Q", &q[9 * start..9 * end], start)?;
-                check_tensors("A", &a[9 * start..9 * end], start)?;
-                // SAFETY: chunks are disjoint ranges of points, within the checked lengths.
-                Ok(unsafe { self.chunk_dispatch(&f, start, end) })
+        // Each task copies its points' upper triangles into a structure-of-arrays scratch of its
+        // thread (checking them on the way, while they are in cache), runs the field kernel on it
+        // and writes both triangles back: the kernel then loads and stores whole vectors, as in
+        // the time step, and the first offending point of the whole call is reported, the same
+        // error for any thread count.
+        let counts: Vec<Result<usize, ClosureError>> = out
+            .par_chunks_mut(9 * CHUNK)
+            .enumerate()
+            .map(|(chunk, out)| {
+                let (start, len) = (chunk * CHUNK, out.len() / 9);
+                let points = 9 * start..9 * (start + len);
+                SCRATCH.with(|cell| {
+                    let mut scratch = cell.borrow_mut();
+                    if scratch.len() < 18 * CHUNK {
+                        scratch.resize(18 * CHUNK, 0.0);
+                    }
+                    let (qs, rest) = scratch.split_at_mut(6 * len);
+                    let (as_, rest) = rest.split_at_mut(6 * len);
+                    let os = &mut rest[..6 * len];
+                    gather_checked("Q", &q[points.clone()], qs, start)?;
+                    gather_checked("A", &a[points], as_, start)?;
+                    let f = Fields { q: qs.as_mut_ptr(), a: as_.as_ptr(), out: os.as_mut_ptr(), m: len, k: 1, write_back: false };
+                    // SAFETY: the scratch holds the chunk's `len` points in each of its three fields.
+                    let count = unsafe { self.chunk_dispatch(&f, 0, len) };
+                    scatter(os, out);
+                    Ok(count)
+                })
             })
             .collect();
         counts.into_iter().sum()
@@ -166,7 +188,7 @@ impl BinghamClosure {
             for v in 0..nv {
                 // SAFETY: the points p0 + v * LANES .. + len(v) are in `start..end`.
                 for c in 0..6 {
-                    q[v][c] = unsafe { load(f.q, f.layout, m, c, p0 + v * T::LANES, len(v), FILL_Q[c]) };
+                    q[v][c] = unsafe { load(f.q, m, c, p0 + v * T::LANES, len(v), FILL_Q[c]) };
                 }
             }
             sym_eigen_block(&q, nv, &mut e);
@@ -184,17 +206,17 @@ impl BinghamClosure {
                 // SAFETY: as above, and `out` holds `k` fields like `a`.
                 unsafe {
                     for field in 0..f.k {
-                        let a_base = f.a.add(f.layout.field_len(m) * field);
-                        let a: [T; 6] = array(|c| load(a_base, f.layout, m, c, p, len, 0.0));
+                        let a_base = f.a.add(6 * m * field);
+                        let a: [T; 6] = array(|c| load(a_base, m, c, p, len, 0.0));
                         let b = contract_frame(&e[v], &s[v], &a);
                         for (c, &bc) in b.iter().enumerate() {
-                            store(f.out.add(f.layout.field_len(m) * field), f.layout, m, c, p, len, bc);
+                            store(f.out.add(6 * m * field), m, c, p, len, bc);
                         }
                     }
                     if f.write_back && bad_bits != 0 {
                         let fixed = reassemble(&e[v]);
                         for c in 0..6 {
-                            store(f.q, f.layout, m, c, p, len, T::select(bad[v], fixed[c], q[v][c]));
+                            store(f.q, m, c, p, len, T::select(bad[v], fixed[c], q[v][c]));
                         }
                     }
                 }

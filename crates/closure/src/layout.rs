@@ -1,29 +1,10 @@
-//! How the kernel reads and writes its fields: the engine's structure-of-arrays components or
-//! the full `(m, 3, 3)` tensors users hold, with the checks each layout needs.
+//! How the kernel reads and writes its fields, structure-of-arrays components `(6, m)`
+//! (component-major: `c * m + p`), and the full `(m, 3, 3)` tensors users hold: their checks and
+//! their copies to and from a task's structure-of-arrays scratch.
 
 use crate::closure::PAIRS;
 use crate::error::ClosureError;
 use crate::simd::Real;
-
-/// Where component `c` of point `p` lives.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Layout {
-    /// `(6, m)`, component-major: `c * m + p` (grid fields, the time step).
-    Components,
-    /// `(m, 3, 3)` C order: `9 p + 3 i + j` for the pair `(i, j)` of `c` (both triangles on
-    /// writing).
-    Tensors,
-}
-
-impl Layout {
-    /// Values of one field of `m` points (the stride between stacked fields).
-    pub(crate) fn field_len(self, m: usize) -> usize {
-        match self {
-            Layout::Components => 6 * m,
-            Layout::Tensors => 9 * m,
-        }
-    }
-}
 
 /// Raw views of the fields of one call, shared by its tasks.
 #[derive(Clone, Copy)]
@@ -36,57 +17,36 @@ pub(crate) struct Fields {
     pub m: usize,
     pub k: usize,
     pub write_back: bool,
-    pub layout: Layout,
 }
 // SAFETY: the tasks of one call touch disjoint points (see `BinghamClosure::run`), and the call
 // outlives them.
 unsafe impl Send for Fields {}
 unsafe impl Sync for Fields {}
 
-/// Component `c` of the `len <= LANES` points from `p` of the field at `base`, padded with `fill`.
+/// Component `c` of the `len <= LANES` points from `p` of the `(6, m)` field at `base`, padded
+/// with `fill`.
 ///
 /// # Safety
 /// Those points must be in the field.
 #[inline(always)]
-pub(crate) unsafe fn load<T: Real>(base: *const f64, layout: Layout, m: usize, c: usize, p: usize, len: usize, fill: f64) -> T {
+pub(crate) unsafe fn load<T: Real>(base: *const f64, m: usize, c: usize, p: usize, len: usize, fill: f64) -> T {
     unsafe {
-        match layout {
-            Layout::Components => {
-                let src = base.add(c * m + p);
-                if len == T::LANES { T::load(src) } else { T::from_lanes(|l| if l < len { *src.add(l) } else { fill }) }
-            }
-            Layout::Tensors => {
-                let (i, j) = PAIRS[c];
-                let src = base.add(9 * p + 3 * i + j);
-                T::from_lanes(|l| if l < len { *src.add(9 * l) } else { fill })
-            }
-        }
+        let src = base.add(c * m + p);
+        if len == T::LANES { T::load(src) } else { T::from_lanes(|l| if l < len { *src.add(l) } else { fill }) }
     }
 }
 
 /// # Safety
 /// As [`load`], for writing.
 #[inline(always)]
-pub(crate) unsafe fn store<T: Real>(base: *mut f64, layout: Layout, m: usize, c: usize, p: usize, len: usize, v: T) {
+pub(crate) unsafe fn store<T: Real>(base: *mut f64, m: usize, c: usize, p: usize, len: usize, v: T) {
     unsafe {
-        match layout {
-            Layout::Components => {
-                let dst = base.add(c * m + p);
-                if len == T::LANES {
-                    v.store(dst);
-                } else {
-                    for l in 0..len {
-                        *dst.add(l) = v.lane(l);
-                    }
-                }
-            }
-            Layout::Tensors => {
-                let (i, j) = PAIRS[c];
-                let dst = base.add(9 * p);
-                for l in 0..len {
-                    *dst.add(9 * l + 3 * i + j) = v.lane(l);
-                    *dst.add(9 * l + 3 * j + i) = v.lane(l);
-                }
+        let dst = base.add(c * m + p);
+        if len == T::LANES {
+            v.store(dst);
+        } else {
+            for l in 0..len {
+                *dst.add(l) = v.lane(l);
             }
         }
     }
@@ -128,4 +88,35 @@ pub(crate) fn check_tensors(name: &'static str, x: &[f64], first: usize) -> Resu
         }
     }
     Ok(())
+}
+
+/// Copy the upper triangles of the `(3, 3)` tensors `x` into the `(6, m)` structure of arrays
+/// `soa`, checking them as [`check_tensors`] does (`first`: the index of the first tensor, for
+/// the error). The check is branch-free per tensor; only a failing chunk is scanned again to
+/// name its first offending tensor.
+pub(crate) fn gather_checked(name: &'static str, x: &[f64], soa: &mut [f64], first: usize) -> Result<(), ClosureError> {
+    let m = x.len() / 9;
+    let mut ok = true;
+    for (p, t) in x.chunks_exact(9).enumerate() {
+        for (c, &(i, j)) in PAIRS.iter().enumerate() {
+            soa[c * m + p] = t[3 * i + j];
+        }
+        // `v * 0` is 0 for every finite v and NaN otherwise
+        let finite = t.iter().fold(0.0, |s, v| s + v * 0.0) == 0.0;
+        let scale = t.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+        let asymmetry = (t[1] - t[3]).abs().max((t[2] - t[6]).abs()).max((t[5] - t[7]).abs());
+        ok &= finite & (asymmetry <= SYMMETRY_TOLERANCE * scale);
+    }
+    if ok { Ok(()) } else { check_tensors(name, x, first) }
+}
+
+/// Write the `(6, m)` structure of arrays `soa` into the `(m, 3, 3)` tensors `x`, both triangles.
+pub(crate) fn scatter(soa: &[f64], x: &mut [f64]) {
+    let m = x.len() / 9;
+    for (p, t) in x.chunks_exact_mut(9).enumerate() {
+        for (c, &(i, j)) in PAIRS.iter().enumerate() {
+            let v = soa[c * m + p];
+            (t[3 * i + j], t[3 * j + i]) = (v, v);
+        }
+    }
 }

@@ -11,8 +11,8 @@
 //!
 //! Layouts ([`layout`]): the engine's fields are structure-of-arrays `(6, m)` (component-major,
 //! e.g. `(6, n, n, n)` grid fields with `m = n³`, components in `activefiber_grid::SYM_COMPONENTS`
-//! order); users' tensors are full `(m, 3, 3)` and are read and written in place
-//! ([`BinghamClosure::contract_tensors`]).
+//! order); users' tensors are full `(m, 3, 3)`, copied a chunk at a time into a thread's
+//! structure-of-arrays scratch and back ([`BinghamClosure::contract_tensors`]).
 
 mod closure;
 mod eigen;

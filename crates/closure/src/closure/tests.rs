@@ -198,3 +198,41 @@ fn wrong_lengths_are_rejected() {
     let err = c.contract(&[0.0; 12], &[0.0; 6], &mut out).unwrap_err();
     assert!(matches!(err, ClosureError::Length { name: "a", .. }));
 }
+
+#[test]
+fn full_tensors_give_the_field_kernels_bits_and_name_the_first_bad_tensor() {
+    // more than one chunk, and a last chunk that is not a whole number of vectors
+    let c = closure();
+    let m = 2 * CHUNK + 37;
+    let (mut q6, mut a6) = (vec![0.0; 6 * m], vec![0.0; 6 * m]);
+    for p in 0..m {
+        let t = p as f64 * 0.37;
+        let mu0 = 0.4 + 0.5 * (0.5 + 0.5 * t.sin());
+        let mu1 = (1.0 - mu0) * (0.5 + 0.4 * (1.3 * t).cos());
+        let q = rotated([mu0, mu1, 1.0 - mu0 - mu1], t);
+        for k in 0..6 {
+            q6[k * m + p] = q[k];
+            a6[k * m + p] = (t * (k + 1) as f64).cos();
+        }
+    }
+    let full = |x: &[f64]| -> Vec<f64> {
+        let mut out = Vec::with_capacity(9 * m);
+        for p in 0..m {
+            for (i, j) in (0..3).flat_map(|i| (0..3).map(move |j| (i, j))) {
+                out.push(x[PAIRS.iter().position(|&pair| pair == (i.min(j), i.max(j))).unwrap() * m + p]);
+            }
+        }
+        out
+    };
+    let (q9, a9) = (full(&q6), full(&a6));
+    let mut out6 = vec![0.0; 6 * m];
+    let mut out9 = vec![f64::NAN; 9 * m];
+    assert_eq!(c.contract(&q6, &a6, &mut out6).unwrap(), c.contract_tensors(&q9, &a9, &mut out9).unwrap());
+    assert_eq!(full(&out6), out9);
+    // an asymmetric A in the second chunk and a NaN Q in the third: the first is named
+    let (mut bad_a, mut bad_q) = (a9.clone(), q9.clone());
+    bad_a[9 * (CHUNK + 5) + 1] += 1e-6;
+    bad_q[9 * (2 * CHUNK + 3)] = f64::NAN;
+    let err = c.contract_tensors(&bad_q, &bad_a, &mut out9).unwrap_err();
+    assert!(matches!(err, ClosureError::NotSymmetric { name: "A", index, .. } if index == CHUNK + 5), "{err}");
+}
