@@ -111,7 +111,7 @@ impl PyBinghamClosure {
     }
 
     /// `S_B(Q):A` on full tensors `(..., 3, 3)` (float64, C-contiguous, finite, symmetric),
-    /// read and written in place without repacking; returns `(out, projected)` with `out` the
+    /// copied per task into the kernel's structure-of-arrays layout and back; returns `(out, projected)` with `out` the
     /// shape of `a` (written into `out` when given).
     #[pyo3(signature = (q, a, out=None))]
     fn contract_tensors<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, a: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, usize)> {
