@@ -199,8 +199,10 @@ def flip_bit(path, dataset, row):
 
 def test_every_frame_dataset_and_checkpoint_carries_a_checksum(original):
     with h5py.File(original, "r") as f:
-        names = list(per_frame_datasets(f)) + [f"checkpoint/slot0/{k}" for k in f["checkpoint/slot0"]]
-        assert all(f[name].fletcher32 for name in names + ["checkpoint/meta"]), names
+        checkpoint = datasets_below(f["checkpoint"])  # both slots, the carried pieces included
+        assert len(checkpoint) > 2 + 2 * 4, [ds.name for ds in checkpoint]
+        datasets = list(per_frame_datasets(f).values()) + checkpoint
+        assert all(ds.fletcher32 for ds in datasets), [ds.name for ds in datasets if not ds.fletcher32]
 
 
 def test_a_flipped_bit_is_damage_naming_the_frame_and_recover_keeps_the_frames_that_verify(original, tmp_path):

@@ -642,7 +642,12 @@ class RunWriter:
     def write_checkpoint(self, step: int, time: float, state: dict) -> None:
         """Write the exact state into the older slot; the slot is marked invalid while it is written."""
         slots = self.f["checkpoint/slot0"]
-        grows = sum(np.asarray(v).nbytes for k, v in state.items() if k in slots and slots[k].maxshape[0] is None)
+        def growing(k, v):  # the bytes written to resizable datasets (the carried pieces)
+            if isinstance(v, dict):
+                return sum(np.asarray(p).nbytes for p in v.values())
+            return np.asarray(v).nbytes if isinstance(slots[k], h5py.Dataset) and slots[k].maxshape[0] is None else 0
+
+        grows = sum(growing(k, v) for k, v in state.items() if k in slots)
         with self._guard(lambda: f"the checkpoint at step {step}", grows):
             self._write_checkpoint(step, time, state)
 
